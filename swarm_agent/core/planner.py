@@ -1,0 +1,511 @@
+"""The planner: collision avoidance (SPEC §3) and flocking with avoidance (SPEC §5).
+
+One pure function, :func:`decide`, turns this UAV's state, its goal and the
+neighbours' estimates into a :class:`Decision`: the next waypoint, the speed limit
+and every intermediate force (for logs and plots). No I/O, no clock: ``now`` is only
+stamped on the result.
+
+Who is who (fig. 4.12): *flock members* are neighbours with ``flock == own.flock != 0``;
+everybody else (another flock group, or none, or everybody when ``own.flock == 0``) is a
+*risky candidate* for collision avoidance. A UAV with ``own.flock != 0`` is *flocking*:
+it always runs the §5 combination, with or without members in range.
+
+The per-neighbour maths has a pure-python and a numpy path that give the same answer
+(up to floating-point rounding). Measured (bench/bench_planner.py), the numpy path never
+pays with :class:`NeighbourEstimate` objects as input: copying their fields into arrays
+costs as much as the python maths itself (≈0.4 µs per neighbour), on top of numpy's
+fixed ≈80 µs per call. So by default python is used at every size; see
+:data:`VECTORISE_THRESHOLD` and ``decide(vectorise=...)``.
+
+May import numpy, the standard library and ``swarm_agent.core`` only.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from swarm_agent.core.distances import flight_step_m
+from swarm_agent.core.neighbours import NeighbourEstimate, OwnState, Vec2
+from swarm_agent.core.params import BehaviourParams
+from swarm_agent.core.vec import EPS, ZERO, cos_sim, rot_right, unit
+
+__all__ = [
+    "BLOCKING_SIMILARITY",
+    "VECTORISE_THRESHOLD",
+    "Decision",
+    "RiskyNeighbour",
+    "decide",
+    "risk",
+]
+
+#: Blocking test (4.6): the repulsion blocks the goal when cos_sim(F_rep, F_goal) ≤ this.
+BLOCKING_SIMILARITY = -0.7
+
+#: From this many risky candidates + flock members on, ``decide`` picks the numpy path;
+#: None (the default, see the module docstring) never picks it automatically.
+VECTORISE_THRESHOLD: int | None = None
+
+
+class RiskyNeighbour(NamedTuple):
+    """A neighbour inside the reaction zone's outer border that is not excluded (SPEC §3.1)."""
+
+    id: int
+    distance_m: float
+    """‖d_j^e‖, the estimated distance at its next message."""
+    risk: float
+    """f_risk(x_j) = 1 − x_j², in [0, 1]."""
+
+
+@dataclass(frozen=True, slots=True)
+class Decision:
+    """What the planner decided at ``time_s``, and why.
+
+    Vectors are (north, east). Forces are those of SPEC §3 and §5; the flocking ones
+    (``f_members_ne``, ``f_flock_goal_ne``) are zero and ``in_street`` is None when
+    the UAV is not flocking.
+    """
+
+    time_s: float
+    """The ``now`` the decision was made for."""
+    waypoint_ne: Vec2
+    """Position setpoint, metres north/east of the origin (altitude is held)."""
+    speed_mps: float
+    """Speed limit to send with the setpoint, in [0, max_speed]."""
+    direction_ne: Vec2
+    """Unit flight direction (zero when there is nowhere to go)."""
+    flight_step_m: float
+    """Distance from the current position to the waypoint."""
+    goal_distance_m: float
+    """‖g − p‖."""
+    arrived: bool
+    """Alone: goal distance ≤ goal_tolerance_m; flocking: ≤ max_flock_distance_m (§5.7)."""
+    flocking: bool
+    """own.flock ≠ 0: the §5 rules were used."""
+    member_ids: tuple[int, ...]
+    """Ids of the flock members seen."""
+    risky: tuple[RiskyNeighbour, ...]
+    """Risky neighbours, in input order."""
+    blocking: bool
+    """The repulsion blocks the way to the goal (4.6): the torque branch was taken."""
+    theta_deg: float
+    """Right turn of the goal direction (4.7); 0 when not blocking."""
+    closest_risky_id: int | None
+    """The closest risky neighbour, or None."""
+    f_rep_ne: Vec2
+    """F_rep (4.4)."""
+    f_goal_ne: Vec2
+    """F_goal = unit(g − p) (4.5)."""
+    f_anti_ne: Vec2
+    """F_anti (4.9): unit(F_torque) when blocking, F_rep otherwise, zero without risk."""
+    f_members_ne: Vec2
+    """F_members (4.24)."""
+    f_flock_goal_ne: Vec2
+    """F_flock_goal (4.28)."""
+    in_street: bool | None
+    """Inside the virtual street (4.28); None when not flocking."""
+    reflected: bool
+    """The direction pointed backwards and was reflected (4.30–4.32)."""
+
+    def to_log_dict(self) -> dict[str, Any]:
+        """A JSON-friendly dict: vectors as [north, east] lists, risky as a list of dicts."""
+        return {
+            "time_s": self.time_s,
+            "waypoint_ne": list(self.waypoint_ne),
+            "speed_mps": self.speed_mps,
+            "direction_ne": list(self.direction_ne),
+            "flight_step_m": self.flight_step_m,
+            "goal_distance_m": self.goal_distance_m,
+            "arrived": self.arrived,
+            "flocking": self.flocking,
+            "member_ids": list(self.member_ids),
+            "risky": [{"id": r.id, "distance_m": r.distance_m, "risk": r.risk} for r in self.risky],
+            "blocking": self.blocking,
+            "theta_deg": self.theta_deg,
+            "closest_risky_id": self.closest_risky_id,
+            "f_rep_ne": list(self.f_rep_ne),
+            "f_goal_ne": list(self.f_goal_ne),
+            "f_anti_ne": list(self.f_anti_ne),
+            "f_members_ne": list(self.f_members_ne),
+            "f_flock_goal_ne": list(self.f_flock_goal_ne),
+            "in_street": self.in_street,
+            "reflected": self.reflected,
+        }
+
+
+def risk(distance_m: float, safety_distance_m: float, reaction_distance_m: float) -> float:
+    """f_risk(x) = 1 − x² with x = clip((d − d_safety)/d_reaction, 0, 1) (4.1, 4.2)."""
+    x = (distance_m - safety_distance_m) / reaction_distance_m
+    x = 0.0 if x < 0.0 else 1.0 if x > 1.0 else x
+    return 1.0 - x * x
+
+
+class _Avoidance(NamedTuple):
+    risky: tuple[RiskyNeighbour, ...]
+    f_rep: Vec2
+    closest_id: int | None
+    closest_risk: float
+
+
+class _Members(NamedTuple):
+    f_sum: Vec2
+    """Σ F_m."""
+    f_max: float
+    """max ‖F_m‖."""
+    goal_sum: Vec2
+    """Σ (g − p_m^e)."""
+
+
+def decide(
+    own: OwnState,
+    goal_ne: Vec2,
+    neighbours: Sequence[NeighbourEstimate],
+    params: BehaviourParams,
+    now: float,
+    *,
+    vectorise: bool | None = None,
+) -> Decision:
+    """One planner step: the next waypoint and speed limit for ``own`` flying to ``goal_ne``.
+
+    ``neighbours`` are estimates at their next message (SPEC §2). ``vectorise`` forces
+    the numpy (True) or pure-python (False) path; None picks by size.
+    Raises ValueError on non-finite own state, goal or flock-member estimates.
+    """
+    px, py = own.position_ne
+    vx, vy = own.velocity_ne
+    gx, gy = goal_ne
+    if not (math.isfinite(px) and math.isfinite(py)):
+        raise ValueError(f"own.position_ne: must be finite, got {own.position_ne!r}")
+    if not (math.isfinite(vx) and math.isfinite(vy)):
+        raise ValueError(f"own.velocity_ne: must be finite, got {own.velocity_ne!r}")
+    if not (math.isfinite(gx) and math.isfinite(gy)):
+        raise ValueError(f"goal_ne: must be finite, got {goal_ne!r}")
+
+    tgx = gx - px
+    tgy = gy - py
+    goal_distance = math.hypot(tgx, tgy)
+    f_goal = unit((tgx, tgy))
+    flocking = own.flock != 0
+
+    # Who is who (fig. 4.12). Far-away others are dropped here, cheaply, before any maths.
+    radius = params.safety_distance_m + params.reaction_distance_m
+    members: list[NeighbourEstimate] = []
+    candidates: list[NeighbourEstimate] = []
+    own_flock = own.flock
+    for nb in neighbours:
+        if flocking and nb.flock == own_flock:
+            members.append(nb)
+        elif nb.distance_m < radius:
+            candidates.append(nb)
+
+    if vectorise is None:
+        threshold = VECTORISE_THRESHOLD
+        use_np = threshold is not None and len(members) + len(candidates) >= threshold
+    else:
+        use_np = vectorise
+
+    # --- Collision avoidance, SPEC §3 -------------------------------------------------
+    if not candidates:
+        av = _Avoidance((), ZERO, None, 0.0)
+    elif use_np:
+        av = _avoidance_np(candidates, own, (tgx, tgy), params)
+    else:
+        av = _avoidance_py(candidates, own, (tgx, tgy), params)
+
+    blocking = False
+    theta_deg = 0.0
+    if not av.risky:
+        f_anti = ZERO
+        new_dir = f_goal
+    elif cos_sim(av.f_rep, f_goal) <= BLOCKING_SIMILARITY:
+        blocking = True
+        theta = 0.5 * math.pi * av.closest_risk
+        theta_deg = math.degrees(theta)
+        f_anti = unit(rot_right(f_goal, theta))
+        new_dir = f_anti
+    else:
+        f_anti = av.f_rep
+        new_dir = unit((f_anti[0] + f_goal[0], f_anti[1] + f_goal[1]))
+
+    step = flight_step_m(params)
+    if goal_distance < step:
+        step = goal_distance
+    max_speed = params.max_speed_mps
+    speed = max_speed
+    reflected = False
+    in_street: bool | None = None
+    f_members = ZERO
+    f_flock_goal = ZERO
+    direction = new_dir
+
+    # --- Flocking and its combination with avoidance, SPEC §5 ---------------------------
+    if flocking:
+        member_arr: np.ndarray | None = None
+        if not members:
+            ms = _Members(ZERO, 0.0, ZERO)
+        elif use_np:
+            member_arr = _member_arrays(members)
+            ms = _members_np(member_arr, members, goal_ne, params)
+        else:
+            ms = _members_py(members, goal_ne, params)
+        f_members = _scaled_unit(ms.f_sum, ms.f_max)
+
+        # Virtual street (4.25–4.28).
+        ax = tgx + ms.goal_sum[0]
+        ay = tgy + ms.goal_sum[1]
+        axis_len = math.hypot(ax, ay)
+        if axis_len < EPS:
+            in_street = False
+        else:
+            # ‖g − p‖·sin(angle(g − p, axis)) = |(g − p) × axis| / ‖axis‖.
+            d_axis = abs(tgx * ay - tgy * ax) / axis_len
+            in_street = 2.0 * d_axis <= params.street_width_m
+        f_flock_goal = (ax / axis_len, ay / axis_len) if in_street else f_goal
+
+        # Combination (fig. 4.12, 4.29).
+        fmx = f_members[0] + f_anti[0]
+        fmy = f_members[1] + f_anti[1]
+        w = 1.0 - math.hypot(fmx, fmy)
+        if w < 0.0:
+            w = 0.0
+        n = unit((fmx + w * f_flock_goal[0], fmy + w * f_flock_goal[1]))
+
+        # No flying backwards (4.30–4.32, 4.38).
+        if cos_sim(n, f_flock_goal) < 0.0:
+            k = n[0] * f_flock_goal[0] + n[1] * f_flock_goal[1]
+            proj = (k * f_flock_goal[0], k * f_flock_goal[1])
+            n = (n[0] - 2.0 * proj[0], n[1] - 2.0 * proj[1])
+            speed = max_speed * (1.0 - (proj[0] * proj[0] + proj[1] * proj[1]))
+            speed = min(max(speed, 0.0), max_speed)
+            reflected = True
+        direction = n
+
+        # Flight step: do not come closer than the desired distance to members ahead (4.33–4.36).
+        if members:
+            if member_arr is not None:
+                member_step = _member_step_np(member_arr, direction, params)
+            else:
+                member_step = _member_step_py(members, direction, params)
+            if member_step < step:
+                step = member_step
+
+    if goal_distance < EPS:
+        waypoint: Vec2 = (gx, gy)
+    elif step >= goal_distance and direction == f_goal:
+        waypoint = (gx, gy)  # exactly the goal, not a rounding error past it
+    else:
+        waypoint = (px + step * direction[0], py + step * direction[1])
+    if not (math.isfinite(waypoint[0]) and math.isfinite(waypoint[1])):
+        raise ValueError("non-finite waypoint: a neighbour estimate holds NaN or infinity")
+
+    if flocking:
+        arrived = goal_distance <= params.max_flock_distance_m
+    else:
+        arrived = goal_distance <= params.goal_tolerance_m
+
+    return Decision(
+        time_s=now,
+        waypoint_ne=waypoint,
+        speed_mps=speed,
+        direction_ne=direction,
+        flight_step_m=step,
+        goal_distance_m=goal_distance,
+        arrived=arrived,
+        flocking=flocking,
+        member_ids=tuple(m.id for m in members),
+        risky=av.risky,
+        blocking=blocking,
+        theta_deg=theta_deg,
+        closest_risky_id=av.closest_id,
+        f_rep_ne=av.f_rep,
+        f_goal_ne=f_goal,
+        f_anti_ne=f_anti,
+        f_members_ne=f_members,
+        f_flock_goal_ne=f_flock_goal,
+        in_street=in_street,
+        reflected=reflected,
+    )
+
+
+def _scaled_unit(v: Vec2, k: float) -> Vec2:
+    u = unit(v)
+    return (u[0] * k, u[1] * k)
+
+
+# --- pure-python path ------------------------------------------------------------------
+
+
+def _avoidance_py(
+    candidates: Sequence[NeighbourEstimate],
+    own: OwnState,
+    to_goal: Vec2,
+    params: BehaviourParams,
+) -> _Avoidance:
+    px, py = own.position_ne
+    vx, vy = own.velocity_ne
+    tgx, tgy = to_goal
+    ds = params.safety_distance_m
+    dr = params.reaction_distance_m
+    frx = fry = 0.0
+    risky: list[RiskyNeighbour] = []
+    closest_d = math.inf
+    closest_id: int | None = None
+    closest_risk = 0.0
+    for nb in candidates:
+        qx, qy = nb.position_ne
+        wx, wy = nb.velocity_ne
+        # §3.1: flying away from me and not on my way to the goal → no risk.
+        if (px - qx) * (vx - wx) + (py - qy) * (vy - wy) > 0.0 and (qx - px) * tgx + (
+            qy - py
+        ) * tgy <= 0.0:
+            continue
+        d = nb.distance_m
+        x = (d - ds) / dr
+        x = 0.0 if x < 0.0 else 1.0 if x > 1.0 else x
+        r = 1.0 - x * x
+        ox, oy = nb.offset_ne
+        h = math.hypot(ox, oy)
+        if h >= EPS:
+            frx += ox / h * r
+            fry += oy / h * r
+        risky.append(RiskyNeighbour(nb.id, d, r))
+        if d < closest_d:
+            closest_d = d
+            closest_id = nb.id
+            closest_risk = r
+    return _Avoidance(tuple(risky), (frx, fry), closest_id, closest_risk)
+
+
+def _members_py(
+    members: Sequence[NeighbourEstimate], goal: Vec2, params: BehaviourParams
+) -> _Members:
+    desired = params.desired_flock_distance_m
+    fr = params.flock_range
+    gx, gy = goal
+    sx = sy = 0.0
+    f_max = 0.0
+    ax = ay = 0.0
+    for m in members:
+        d = m.distance_m
+        ex, ey = m.estimated_position_ne
+        if not (math.isfinite(d) and math.isfinite(ex) and math.isfinite(ey)):
+            raise ValueError(f"flock member {m.id}: non-finite estimate")
+        ax += gx - ex
+        ay += gy - ey
+        ox, oy = m.offset_ne
+        h = math.hypot(ox, oy)
+        if h < EPS:
+            continue  # on top of me: no direction to push along
+        x = (d - desired) / fr
+        x = -1.0 if x < -1.0 else 1.0 if x > 1.0 else x
+        mag = x * abs(x)  # +x² too far (attraction), −x² too close (repulsion)
+        # Towards the member: member − me = −d_m^e.
+        sx -= ox / h * mag
+        sy -= oy / h * mag
+        if abs(mag) > f_max:
+            f_max = abs(mag)
+    return _Members((sx, sy), f_max, (ax, ay))
+
+
+def _member_step_py(
+    members: Sequence[NeighbourEstimate], direction: Vec2, params: BehaviourParams
+) -> float:
+    desired = params.desired_flock_distance_m
+    nx, ny = direction
+    best = math.inf
+    for m in members:
+        ox, oy = m.offset_ne
+        h = math.hypot(ox, oy)
+        if h < EPS:
+            continue
+        c = -(nx * ox + ny * oy) / h  # cos of the angle between n and member − me
+        if c > 0.0:
+            s = (m.distance_m - desired) / c
+            if s < best:
+                best = s
+    return best if best > 0.0 else 0.0
+
+
+# --- numpy path ------------------------------------------------------------------------
+
+
+def _avoidance_np(
+    candidates: Sequence[NeighbourEstimate],
+    own: OwnState,
+    to_goal: Vec2,
+    params: BehaviourParams,
+) -> _Avoidance:
+    k = len(candidates)
+    flat = [
+        v
+        for nb in candidates
+        for v in (*nb.position_ne, *nb.velocity_ne, *nb.offset_ne, nb.distance_m)
+    ]
+    a = np.array(flat, dtype=np.float64).reshape(k, 7)
+    px, py = own.position_ne
+    vx, vy = own.velocity_ne
+    tgx, tgy = to_goal
+    qx, qy, wx, wy, ox, oy, d = a.T
+    away = (px - qx) * (vx - wx) + (py - qy) * (vy - wy) > 0.0
+    not_on_way = (qx - px) * tgx + (qy - py) * tgy <= 0.0
+    keep = ~(away & not_on_way)
+    if not keep.any():
+        return _Avoidance((), ZERO, None, 0.0)
+    idx = np.flatnonzero(keep)
+    d = d[idx]
+    ox = ox[idx]
+    oy = oy[idx]
+    x = np.clip((d - params.safety_distance_m) / params.reaction_distance_m, 0.0, 1.0)
+    r = 1.0 - x * x
+    h = np.hypot(ox, oy)
+    ok = h >= EPS
+    hs = np.where(ok, h, 1.0)
+    frx = float(np.sum(np.where(ok, ox / hs * r, 0.0)))
+    fry = float(np.sum(np.where(ok, oy / hs * r, 0.0)))
+    c = int(np.argmin(d))
+    ids = [candidates[i].id for i in idx.tolist()]
+    risky = tuple(map(RiskyNeighbour, ids, d.tolist(), r.tolist()))
+    return _Avoidance(risky, (frx, fry), ids[c], float(r[c]))
+
+
+def _member_arrays(members: Sequence[NeighbourEstimate]) -> np.ndarray:
+    flat = [v for m in members for v in (*m.offset_ne, m.distance_m, *m.estimated_position_ne)]
+    return np.array(flat, dtype=np.float64).reshape(len(members), 5)
+
+
+def _members_np(
+    a: np.ndarray, members: Sequence[NeighbourEstimate], goal: Vec2, params: BehaviourParams
+) -> _Members:
+    ox, oy, d, ex, ey = a.T
+    bad = ~(np.isfinite(d) & np.isfinite(ex) & np.isfinite(ey))
+    if bad.any():
+        raise ValueError(f"flock member {members[int(np.argmax(bad))].id}: non-finite estimate")
+    gx, gy = goal
+    h = np.hypot(ox, oy)
+    ok = h >= EPS
+    hs = np.where(ok, h, 1.0)
+    x = np.clip((d - params.desired_flock_distance_m) / params.flock_range, -1.0, 1.0)
+    mag = np.where(ok, x * np.abs(x), 0.0)
+    sx = float(np.sum(-ox / hs * mag))
+    sy = float(np.sum(-oy / hs * mag))
+    return _Members(
+        (sx, sy),
+        float(np.max(np.abs(mag))),
+        (float(np.sum(gx - ex)), float(np.sum(gy - ey))),
+    )
+
+
+def _member_step_np(a: np.ndarray, direction: Vec2, params: BehaviourParams) -> float:
+    ox, oy, d = a[:, 0], a[:, 1], a[:, 2]
+    h = np.hypot(ox, oy)
+    ok = h >= EPS
+    c = -(direction[0] * ox + direction[1] * oy) / np.where(ok, h, 1.0)
+    front = ok & (c > 0.0)
+    if not front.any():
+        return math.inf
+    best = float(np.min((d[front] - params.desired_flock_distance_m) / c[front]))
+    return best if best > 0.0 else 0.0
