@@ -1,0 +1,267 @@
+"""UDP radios for Wi-Fi and SITL: IPv4 broadcast (``udp-broadcast://[ADDR]:PORT``)
+and multicast (``udp-multicast://GROUP:PORT?ttl=1&iface=ADDR``), on asyncio
+datagram endpoints. May import ``radios.base`` and the standard library.
+
+Each radio has two sockets. The receive socket is bound to the port with
+SO_REUSEADDR and SO_REUSEPORT, so several agents on one machine share the port;
+Linux gives every such socket its own copy of a broadcast or multicast datagram
+(it load-balances only unicast). The send socket is bound to an ephemeral port and
+connected to the destination, which fixes its source (address, port); the kernel
+loops our own broadcasts back to us, and datagrams from exactly that source are
+dropped as our own. The payload carries nothing extra, so frames are the same bytes
+as on an XBee, and ``max_frame_bytes`` defaults to the XBee's 100 (``?mtu=``).
+
+On one machine (SITL, tests) what works, measured on Linux: broadcast to
+``127.255.255.255`` (the loopback broadcast route exists wherever ``lo`` is up) and
+multicast with ``iface=127.0.0.1``. ``255.255.255.255`` also reaches local agents,
+but only when there is a route to send it out on (it fails with "network is
+unreachable" on a machine without a default route); on a Wi-Fi network use it or the
+subnet's broadcast address, e.g. ``192.168.1.255``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import ipaddress
+import socket
+from collections.abc import AsyncIterator
+
+from swarm_agent.radios.base import RadioError, RadioStats
+
+DEFAULT_BROADCAST_ADDR = "255.255.255.255"
+DEFAULT_MTU = 100
+"""Same as an XBee 802.15.4 payload, so a fleet on UDP behaves as on XBee."""
+MAX_MTU = 1472
+"""Largest UDP payload in one unfragmented 1500-byte Ethernet frame."""
+DEFAULT_QUEUE_FRAMES = 256
+
+
+def _ipv4(what: str, addr: str) -> str:
+    try:
+        return str(ipaddress.IPv4Address(addr))
+    except ValueError:
+        raise ValueError(f"{what} must be an IPv4 address, got {addr!r}") from None
+
+
+def _check_port(port: int) -> int:
+    if not 1 <= port <= 65535:
+        raise ValueError(f"UDP port must be 1–65535, got {port}")
+    return port
+
+
+class _Receiver(asyncio.DatagramProtocol):
+    def __init__(self, radio: _UdpRadio) -> None:
+        self.radio = radio
+
+    def datagram_received(self, data: bytes, addr: tuple[str | int, ...]) -> None:
+        self.radio._on_datagram(data, (str(addr[0]), int(addr[1])))
+
+    def error_received(self, exc: Exception) -> None:
+        self.radio.stats.drop("socket_error")
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        self.radio._on_lost(exc)
+
+
+class _UdpRadio:
+    """Shared machinery; subclasses set up the two sockets."""
+
+    def __init__(self, addr: str, port: int, *, iface: str | None, mtu: int) -> None:
+        if not 1 <= mtu <= MAX_MTU:
+            raise ValueError(f"mtu must be 1–{MAX_MTU} bytes, got {mtu}")
+        self.addr = addr
+        self.port = _check_port(port)
+        self.iface = _ipv4("iface", iface) if iface is not None else None
+        self.max_frame_bytes = mtu
+        self.stats = RadioStats()
+        self.own_source: tuple[str, int] | None = None
+        """(address, port) our frames come from; datagrams from there are dropped."""
+        self._queue: asyncio.Queue[bytes | None] = asyncio.Queue()
+        self._transport: asyncio.DatagramTransport | None = None
+        self._send_sock: socket.socket | None = None
+        self._closed = False
+        self._lost = False
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.addr}:{self.port})"
+
+    @property
+    def healthy(self) -> bool:
+        return self._transport is not None and not self._closed and not self._lost
+
+    def _recv_socket(self) -> socket.socket:
+        raise NotImplementedError
+
+    def _configure_send(self, sock: socket.socket) -> None:
+        raise NotImplementedError
+
+    async def open(self) -> None:
+        if self._closed:
+            raise RadioError(f"{self!r} is closed; create a new one")
+        if self._transport is not None:
+            return
+        loop = asyncio.get_running_loop()
+        recv = send = None
+        try:
+            recv = self._recv_socket()
+            send = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            self._configure_send(send)
+            send.bind((self.iface or "", 0))
+            send.connect((self.addr, self.port))
+            send.setblocking(False)
+            host, port = send.getsockname()[:2]
+            self.own_source = (str(host), int(port))
+            transport, _ = await loop.create_datagram_endpoint(lambda: _Receiver(self), sock=recv)
+        except OSError as exc:
+            for s in (recv, send):
+                if s is not None:
+                    s.close()
+            raise RadioError(
+                f"cannot open {self!r}: {exc.strerror or exc}{self._hint(exc)}"
+            ) from exc
+        self._send_sock = send
+        self._transport = transport
+
+    def _hint(self, exc: OSError) -> str:
+        return ""
+
+    async def send(self, frame: bytes) -> None:
+        if self._send_sock is None or not self.healthy:
+            self.stats.send_failures += 1
+            raise RadioError(f"{self!r} is not open")
+        if len(frame) > self.max_frame_bytes:
+            self.stats.send_failures += 1
+            raise RadioError(f"frame of {len(frame)} bytes exceeds mtu {self.max_frame_bytes}")
+        try:
+            self._send_sock.send(frame)
+        except OSError as exc:  # includes a full send buffer (BlockingIOError)
+            self.stats.send_failures += 1
+            raise RadioError(f"{self!r}: send failed: {exc.strerror or exc}") from exc
+        self.stats.frames_sent += 1
+
+    def _on_datagram(self, data: bytes, source: tuple[str, int]) -> None:
+        if source == self.own_source:
+            self.stats.drop("own")
+            return
+        if len(data) > self.max_frame_bytes:
+            self.stats.drop("oversize")
+            return
+        if self._queue.qsize() >= DEFAULT_QUEUE_FRAMES:
+            self.stats.drop("overflow")
+            return
+        self.stats.frames_received += 1
+        self._queue.put_nowait(data)
+
+    def _on_lost(self, exc: Exception | None) -> None:
+        if not self._closed:
+            self._lost = True
+        self._queue.put_nowait(None)
+
+    async def frames(self) -> AsyncIterator[bytes]:
+        """Received frames (not our own) until ``close()`` or the socket is lost."""
+        while True:
+            frame = await self._queue.get()
+            if frame is None:
+                self._queue.put_nowait(None)  # so any other reader ends too
+                return
+            yield frame
+
+    async def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        if self._transport is not None:
+            self._transport.close()
+        if self._send_sock is not None:
+            self._send_sock.close()
+        self._queue.put_nowait(None)
+
+
+def _reusable_socket() -> socket.socket:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    if hasattr(socket, "SO_REUSEPORT"):
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEPORT, 1)
+    return s
+
+
+class UdpBroadcastRadio(_UdpRadio):
+    """``udp-broadcast://[ADDR]:PORT[?iface=LOCAL_ADDR&mtu=N]``; ADDR defaults to
+    255.255.255.255; ``iface`` binds the send socket to a local address."""
+
+    def __init__(
+        self,
+        port: int,
+        addr: str = DEFAULT_BROADCAST_ADDR,
+        *,
+        iface: str | None = None,
+        mtu: int = DEFAULT_MTU,
+    ) -> None:
+        super().__init__(_ipv4("broadcast address", addr), port, iface=iface, mtu=mtu)
+
+    def _recv_socket(self) -> socket.socket:
+        s = _reusable_socket()
+        try:
+            s.bind(("", self.port))
+        except OSError:
+            s.close()
+            raise
+        return s
+
+    def _configure_send(self, sock: socket.socket) -> None:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_BROADCAST, 1)
+
+    def _hint(self, exc: OSError) -> str:
+        return (
+            " (no route for the broadcast: on one machine use udp-broadcast://127.255.255.255:"
+            f"{self.port})"
+            if self.addr == DEFAULT_BROADCAST_ADDR
+            else ""
+        )
+
+
+class UdpMulticastRadio(_UdpRadio):
+    """``udp-multicast://GROUP:PORT[?ttl=1&iface=ADDR&mtu=N]``: joins GROUP on the
+    interface with address ``iface`` (default: the kernel's choice) and hears its own
+    host's other agents (IP_MULTICAST_LOOP on)."""
+
+    def __init__(
+        self,
+        group: str,
+        port: int,
+        *,
+        ttl: int = 1,
+        iface: str | None = None,
+        mtu: int = DEFAULT_MTU,
+    ) -> None:
+        g = _ipv4("multicast group", group)
+        if not ipaddress.IPv4Address(g).is_multicast:
+            raise ValueError(f"multicast group must be in 224.0.0.0/4, got {group}")
+        if not 0 <= ttl <= 255:
+            raise ValueError(f"ttl must be 0–255, got {ttl}")
+        super().__init__(g, port, iface=iface, mtu=mtu)
+        self.ttl = ttl
+
+    def _recv_socket(self) -> socket.socket:
+        s = _reusable_socket()
+        try:
+            try:
+                # Binding to the group (Linux) keeps out other traffic to the port.
+                s.bind((self.addr, self.port))
+            except OSError:
+                s.bind(("", self.port))
+            mreq = socket.inet_aton(self.addr) + socket.inet_aton(self.iface or "0.0.0.0")
+            s.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP, mreq)
+        except OSError:
+            s.close()
+            raise
+        return s
+
+    def _configure_send(self, sock: socket.socket) -> None:
+        sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, self.ttl)
+        sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_LOOP, 1)
+        if self.iface is not None:
+            sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, socket.inet_aton(self.iface))
+
+    def _hint(self, exc: OSError) -> str:
+        return "" if self.iface else " (on one machine add ?iface=127.0.0.1)"
