@@ -1,0 +1,45 @@
+"""Declarative configuration: mission profiles (one per UAV) and scenario files.
+
+Both are TOML, validated with pydantic on load; a bad file is a ``ConfigError``
+naming the file, the field and what is wrong. May import pydantic, pymap3d, the
+standard library and ``swarm_agent.core`` — never the runtime, radios or vehicles.
+"""
+
+from swarm_agent.config.errors import ConfigError, Issue
+from swarm_agent.config.profile import (
+    BehaviourKeys,
+    GeoGoal,
+    GeoPoint,
+    Profile,
+    geodetic_to_ned,
+    load_profile,
+    load_profile_text,
+    ned_to_geodetic,
+)
+from swarm_agent.config.scenario import (
+    DEFAULT_ORIGIN,
+    Scenario,
+    UavSpec,
+    World,
+    load_scenario,
+    load_scenario_text,
+)
+
+__all__ = [
+    "DEFAULT_ORIGIN",
+    "BehaviourKeys",
+    "ConfigError",
+    "GeoGoal",
+    "GeoPoint",
+    "Issue",
+    "Profile",
+    "Scenario",
+    "UavSpec",
+    "World",
+    "geodetic_to_ned",
+    "load_profile",
+    "load_profile_text",
+    "load_scenario",
+    "load_scenario_text",
+    "ned_to_geodetic",
+]

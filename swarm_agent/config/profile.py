@@ -1,0 +1,579 @@
+"""Mission profiles: one TOML file per UAV, validated on load (see profiles/README.md).
+
+A profile says who the UAV is, how to reach its flight controller and radio, where
+the fleet key is, the mission (origin and goals), the behaviour keys of SPEC §10,
+the safety limits and logging. ``load_profile`` reads and validates one; any
+problem is a ``ConfigError`` naming the file, the field and what is wrong, raised
+before anything connects. Relative paths resolve against the profile's directory.
+
+Also defines the pieces the scenario loader shares (``BehaviourKeys``, ``GeoPoint``,
+``NedPoint``). May import pydantic, pymap3d, the standard library and
+``swarm_agent.core.params`` — never the runtime, radios or vehicles.
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import math
+import re
+from collections.abc import Callable
+from pathlib import Path
+from typing import Annotated, Any, Literal
+from urllib.parse import SplitResult, parse_qs, urlsplit
+
+import pymap3d
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Discriminator,
+    Field,
+    PrivateAttr,
+    Strict,
+    Tag,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+)
+from pydantic_core import PydanticCustomError
+
+from swarm_agent.config.errors import (
+    ConfigError,
+    Issue,
+    from_validation_error,
+    parse_toml,
+    read_toml_file,
+    show,
+)
+from swarm_agent.core.params import BEHAVIOUR_KEYS, BehaviourParams
+
+#: UAV ids and flock numbers are small integers (they travel in every message).
+MAX_UAV_ID = 255
+MAX_FLOCK = 255
+
+#: Vehicle URL schemes: the built-in simulated vehicle and MAVSDK connection strings.
+VEHICLE_SCHEMES: tuple[str, ...] = (
+    "sim",
+    "udp",
+    "udpin",
+    "udpout",
+    "tcp",
+    "tcpin",
+    "tcpout",
+    "serial",
+)
+#: Radio URL schemes: UDP on Wi-Fi/SITL, XBee on hardware, in-process channel in tests.
+RADIO_SCHEMES: tuple[str, ...] = ("udp-broadcast", "udp-multicast", "xbee", "mem")
+
+Number = Annotated[float, Strict()]
+"""A finite number (TOML integer or float; strings and booleans are refused)."""
+Integer = Annotated[int, Strict()]
+Flag = Annotated[bool, Strict()]
+
+
+def _ned_shape(value: Any) -> Any:
+    if not isinstance(value, list | tuple) or len(value) != 2:
+        raise PydanticCustomError(
+            "config_ned", "must be [north_m, east_m], two numbers (got {got})", {"got": show(value)}
+        )
+    return value
+
+
+NedPoint = Annotated[tuple[Number, Number], BeforeValidator(_ned_shape)]
+"""A horizontal position ``[north_m, east_m]`` in metres from the mission origin."""
+
+
+class ConfigModel(BaseModel):
+    model_config = ConfigDict(
+        extra="forbid", frozen=True, allow_inf_nan=False, use_attribute_docstrings=True
+    )
+
+
+class GeoPoint(ConfigModel):
+    """A geodetic point: the mission origin."""
+
+    lat_deg: Annotated[Number, Field(ge=-90.0, le=90.0)]
+    """Latitude, degrees north (WGS-84)."""
+    lon_deg: Annotated[Number, Field(ge=-180.0, le=180.0)]
+    """Longitude, degrees east (WGS-84)."""
+    alt_amsl_m: Annotated[Number, Field(ge=-500.0, le=9000.0)]
+    """Altitude above mean sea level of the ground at the origin, metres."""
+
+
+class GeoGoal(ConfigModel):
+    """A goal given as latitude/longitude (flown at the profile's altitude)."""
+
+    lat_deg: Annotated[Number, Field(ge=-90.0, le=90.0)]
+    lon_deg: Annotated[Number, Field(ge=-180.0, le=180.0)]
+
+
+def _goal_kind(value: Any) -> str | None:
+    if isinstance(value, dict | GeoGoal):
+        return "geo"
+    if isinstance(value, list | tuple):
+        return "ned"
+    return None
+
+
+#: Tags pydantic inserts into error locations for the goal union; not document keys.
+GOAL_TAGS = ("ned", "geo")
+
+Goal = Annotated[
+    Annotated[NedPoint, Tag("ned")] | Annotated[GeoGoal, Tag("geo")],
+    Discriminator(
+        _goal_kind,
+        custom_error_type="config_goal",
+        custom_error_message="a goal is [north_m, east_m] or {lat_deg = ..., lon_deg = ...}",
+    ),
+]
+
+
+def _tidy_behaviour_message(text: str, name: str, value: float) -> str:
+    """BehaviourParams says ``name: must be > 0, got -1.0``; we say ``must be > 0 (got -1)``."""
+    text = text.removeprefix(f"{name}: ")
+    text = re.sub(r",? got .*$", "", text)
+    return f"{text} (got {show(value)})"
+
+
+class BehaviourKeys(ConfigModel):
+    """The behaviour keys of SPEC §10; a key left out takes its default (core.params)."""
+
+    max_speed_mps: Number | None = None
+    """Cruise speed, m/s (default 2.0)."""
+    safety_distance_m: Number | None = None
+    """No UAV of another flock may come closer, m (default 5.0)."""
+    reaction_distance_m: Number | None = None
+    """Width of the reaction zone outside the safety distance, m (default 10.0)."""
+    comm_period_s: Number | None = None
+    """FLOCAM broadcast period, s (default 1.0)."""
+    neighbor_ttl_s: Number | None = None
+    """A silent neighbour is dropped after this, s (default 3 × comm_period_s)."""
+    min_flock_distance_m: Number | None = None
+    """Flock members may not come closer, m (default 2.0)."""
+    flock_range_m: Number | None = None
+    """Width of the flock band, m (default reaction_distance_m / 2)."""
+    street_width_m: Number | None = None
+    """Width of the virtual street, m (default 10.0)."""
+    goal_tolerance_m: Number | None = None
+    """A lone UAV has reached a goal closer than this, m (default 1.0)."""
+    altitude_m: Number | None = None
+    """Flight altitude above the origin, m (default 10.0)."""
+    max_accel_mps2: Number | None = None
+    """Horizontal acceleration limit, m/s² (default 2.29)."""
+    jerk_mps3: Number | None = None
+    """Jerk limit, m/s³ (default 2.09)."""
+    gps_hacc_m: Number | None = None
+    """GPS horizontal accuracy 1σ, m (default 1.0)."""
+    planner_period_s: Number | None = None
+    """Planner tick period, s (default 0.1)."""
+
+    @field_validator(*BEHAVIOUR_KEYS)
+    @classmethod
+    def _in_range(cls, value: float | None, info: ValidationInfo) -> float | None:
+        # BehaviourParams owns the ranges; validate the key alone so the error names it.
+        if value is None:
+            return None
+        name = info.field_name or ""
+        try:
+            BehaviourParams(**{name: value})
+        except ValueError as exc:
+            raise PydanticCustomError(
+                "config_behaviour",
+                "{reason}",
+                {"reason": _tidy_behaviour_message(str(exc), name, value)},
+            ) from None
+        return value
+
+    def behaviour_overrides(self) -> dict[str, float]:
+        """The behaviour keys that were set."""
+        return {k: v for k in BEHAVIOUR_KEYS if (v := getattr(self, k)) is not None}
+
+
+# ---------------------------------------------------------------------------- URLs
+
+
+def _split_url(url: str, schemes: tuple[str, ...], example: str) -> SplitResult:
+    if "://" not in url:
+        raise PydanticCustomError(
+            "config_url",
+            "must be a URL like {example} (got {got})",
+            {"example": example, "got": show(url)},
+        )
+    parts = urlsplit(url)
+    if parts.scheme not in schemes:
+        known = ", ".join(f"{s}://" for s in schemes)
+        raise PydanticCustomError(
+            "config_url",
+            "unknown scheme {scheme} in {got} (expected one of {known})",
+            {"scheme": show(parts.scheme), "got": show(url), "known": known},
+        )
+    return parts
+
+
+def _url_error(url: str, why: str) -> PydanticCustomError:
+    return PydanticCustomError("config_url", "{why} (got {got})", {"why": why, "got": show(url)})
+
+
+def _port(url: str, parts: SplitResult) -> int:
+    try:
+        port = parts.port
+    except ValueError:
+        raise _url_error(url, "port must be 1..65535") from None
+    if port is None or port == 0:
+        raise _url_error(url, f"needs a port, e.g. {parts.scheme}://:14540")
+    return port
+
+
+def _parse_pair(text: str) -> tuple[float, float] | None:
+    try:
+        pair = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        return None
+    if len(pair) != 2 or not all(math.isfinite(x) for x in pair):
+        return None
+    return pair[0], pair[1]
+
+
+def _query(url: str, parts: SplitResult) -> dict[str, str]:
+    try:
+        pairs = parse_qs(parts.query, keep_blank_values=True, strict_parsing=bool(parts.query))
+    except ValueError:
+        raise _url_error(url, "malformed query (expected ?key=value&...)") from None
+    return {k: v[-1] for k, v in pairs.items()}
+
+
+def check_vehicle_url(url: str) -> str:
+    """Validate a vehicle URL (``sim://``, ``udp://:14540``, ``serial:///dev/ttyACM0:921600``)."""
+    parts = _split_url(url, VEHICLE_SCHEMES, "udp://:14540")
+    if parts.scheme == "sim":
+        if parts.netloc or parts.path:
+            raise _url_error(url, "sim:// takes options only, as in sim://?start=N,E")
+        start = _query(url, parts).get("start")
+        if start is not None and _parse_pair(start) is None:
+            raise _url_error(url, "start must be two numbers N,E in metres, as in sim://?start=0,0")
+    elif parts.scheme == "serial":
+        device = parts.netloc + parts.path
+        if not device:
+            raise _url_error(url, "needs a device, e.g. serial:///dev/ttyACM0:921600")
+        _, sep, baud = device.rpartition(":")
+        if sep and not (baud.isdigit() and int(baud) > 0):
+            raise _url_error(url, "baud rate after ':' must be a positive integer")
+    else:
+        _port(url, parts)
+    return url
+
+
+def check_radio_url(url: str) -> str:
+    """Validate a radio URL (``udp-broadcast://:47000``, ``xbee:///dev/ttyUSB0?baud=115200``)."""
+    parts = _split_url(url, RADIO_SCHEMES, "udp-broadcast://:47000")
+    if parts.scheme == "mem":
+        if not parts.netloc:
+            raise _url_error(url, "needs a channel name, as in mem://fleet")
+    elif parts.scheme == "xbee":
+        if not (parts.netloc + parts.path):
+            raise _url_error(url, "needs a serial device, as in xbee:///dev/ttyUSB0?baud=115200")
+        baud = _query(url, parts).get("baud")
+        if baud is not None and not (baud.isdigit() and int(baud) > 0):
+            raise _url_error(url, "baud must be a positive integer")
+    else:
+        _port(url, parts)
+        if parts.scheme == "udp-multicast":
+            host = parts.hostname or ""
+            try:
+                multicast = ipaddress.ip_address(host).is_multicast
+            except ValueError:
+                multicast = False
+            if not multicast:
+                raise _url_error(
+                    url, "needs a multicast group address, as in udp-multicast://239.255.0.1:47000"
+                )
+    return url
+
+
+# ---------------------------------------------------------------------------- sections
+
+
+def _if_str(check: Callable[[str], str]) -> Callable[[Any], Any]:
+    # Non-strings fall through to pydantic's own "must be a string".
+    return lambda value: check(value) if isinstance(value, str) else value
+
+
+def _resolve(value: Path, info: ValidationInfo) -> Path:
+    base = (info.context or {}).get("base_dir")
+    path = value.expanduser()
+    if not path.is_absolute():
+        path = Path(base or ".") / path
+    return path.absolute()
+
+
+class UavSection(ConfigModel):
+    """Identity."""
+
+    id: Annotated[Integer, Field(ge=1, le=MAX_UAV_ID)]
+    """UAV id, unique in the fleet (1..255); the sender id of its messages."""
+    flock: Annotated[Integer, Field(ge=0, le=MAX_FLOCK)] = 0
+    """Flock group: 0 flies alone; UAVs sharing a non-zero number form a flock."""
+    name: Annotated[str, Field(min_length=1)] | None = None
+    """Name for logs and figures (default ``uav<id>``)."""
+
+
+class VehicleSection(ConfigModel):
+    """How to reach the flight controller."""
+
+    url: Annotated[
+        str, BeforeValidator(lambda v: check_vehicle_url(v) if isinstance(v, str) else v)
+    ]
+    """``sim://[?start=N,E]``, ``udp://:14540``, ``tcp://HOST:PORT`` or
+    ``serial:///dev/ttyACM0:921600`` (MAVSDK connection strings)."""
+
+    @property
+    def is_sim(self) -> bool:
+        """True for the built-in simulated vehicle."""
+        return self.url.startswith("sim://")
+
+    @property
+    def sim_start(self) -> tuple[float, float] | None:
+        """Start position ``(north_m, east_m)`` of a ``sim://?start=N,E`` vehicle, if given."""
+        if not self.is_sim:
+            return None
+        start = parse_qs(urlsplit(self.url).query).get("start")
+        return _parse_pair(start[-1]) if start else None
+
+
+class RadioSection(ConfigModel):
+    """The radio that carries FLOCAM and service messages."""
+
+    url: Annotated[str, BeforeValidator(_if_str(check_radio_url))]
+    """``udp-broadcast://[ADDR]:PORT``, ``udp-multicast://GROUP:PORT``,
+    ``xbee:///dev/ttyUSB0?baud=115200`` or ``mem://NAME`` (in-process, tests)."""
+
+
+class SecuritySection(ConfigModel):
+    """Message authentication."""
+
+    key_file: Path
+    """Fleet key file (``swarm-agent keygen FILE``); relative to the profile's directory."""
+
+    @field_validator("key_file")
+    @classmethod
+    def _exists(cls, value: Path, info: ValidationInfo) -> Path:
+        path = _resolve(value, info)
+        if not path.exists():
+            raise PydanticCustomError(
+                "config_key_file",
+                "no such file: {path} (create one with: swarm-agent keygen {path})",
+                {"path": str(path)},
+            )
+        if not path.is_file():
+            raise PydanticCustomError(
+                "config_key_file", "not a regular file: {path}", {"path": str(path)}
+            )
+        return path
+
+
+class MissionSection(ConfigModel):
+    """Where the mission is and where to fly."""
+
+    origin: GeoPoint
+    """Mission origin: NED positions are metres from here."""
+    goals: Annotated[list[Goal], Field(min_length=1)]
+    """Goals visited in order: ``[north_m, east_m]`` or ``{lat_deg, lon_deg}``."""
+    auto_start: Flag = False
+    """Start flying when at the start position, without waiting for START."""
+    land_at_end: Flag = True
+    """Land at the last goal (false: hover there until LAND)."""
+
+
+class SafetySection(ConfigModel):
+    """Limits whose violation sends the mission to ALARM (land where it is)."""
+
+    geofence_radius_m: Annotated[Number, Field(gt=0)] = 200.0
+    """Horizontal distance from the origin the UAV may not leave, m."""
+    min_altitude_m: Annotated[Number, Field(ge=0)] = 2.0
+    """Lowest altitude above the origin while flying the mission, m."""
+    max_altitude_m: Annotated[Number, Field(gt=0)] = 120.0
+    """Highest altitude above the origin, m."""
+    battery_floor_pct: Annotated[Number, Field(ge=0, le=100)] = 20.0
+    """Battery remaining below which the UAV lands, percent."""
+    telemetry_stale_s: Annotated[Number, Field(gt=0)] = 1.0
+    """Telemetry older than this counts as a lost flight-controller link, s."""
+    lost_link_action: Literal["land", "hold"] = "land"
+    """What to do when the radio stops working: land, or hold position."""
+    land_on_shutdown: Flag = True
+    """Land when the agent is stopped (Ctrl-C, SIGTERM) while airborne."""
+    ready_timeout_s: Annotated[Number, Field(gt=0)] = 60.0
+    """How long to wait for the vehicle to be ready (GPS fix, home) before giving up, s."""
+
+
+class LoggingSection(ConfigModel):
+    """Logs: JSON lines to a file, readable console output."""
+
+    dir: Path = Field(default=Path("logs"), validate_default=True)
+    """Log directory; relative to the profile's directory."""
+    level: Literal["debug", "info", "warning", "error"] = "info"
+    """Lowest level written."""
+    telemetry_hz: Annotated[Number, Field(gt=0, le=100)] = 5.0
+    """Rate of telemetry records in the log, Hz."""
+    console: Flag = True
+    """Also print readable log lines on the console."""
+
+    @field_validator("dir")
+    @classmethod
+    def _resolve_dir(cls, value: Path, info: ValidationInfo) -> Path:
+        return _resolve(value, info)
+
+
+class Profile(ConfigModel):
+    """One UAV's mission profile."""
+
+    uav: UavSection
+    vehicle: VehicleSection
+    radio: RadioSection
+    security: SecuritySection
+    mission: MissionSection
+    behaviour: BehaviourKeys = BehaviourKeys()
+    safety: SafetySection = SafetySection()
+    # Validated from an empty table so that the log directory resolves like a given one.
+    logging: LoggingSection = Field(default_factory=dict, validate_default=True)
+
+    _source: str = PrivateAttr(default="<profile>")
+
+    @property
+    def source(self) -> str:
+        """The file (or name) the profile was loaded from."""
+        return self._source
+
+    @property
+    def id(self) -> int:
+        return self.uav.id
+
+    @property
+    def flock(self) -> int:
+        return self.uav.flock
+
+    @property
+    def name(self) -> str:
+        return self.uav.name or f"uav{self.uav.id}"
+
+    @property
+    def key_file(self) -> Path:
+        """Absolute path of the fleet key file."""
+        return self.security.key_file
+
+    def behaviour_params(self) -> BehaviourParams:
+        """The behaviour keys of this profile, defaults filled in."""
+        return BehaviourParams(**self.behaviour.behaviour_overrides())
+
+    def goals_ned(self, origin: GeoPoint | None = None) -> list[tuple[float, float]]:
+        """The goals as ``(north_m, east_m)`` from ``origin`` (default: the mission origin)."""
+        own = self.mission.origin
+        target = origin or own
+        out = []
+        for goal in self.mission.goals:
+            if isinstance(goal, GeoGoal):
+                out.append(geodetic_to_ned(goal.lat_deg, goal.lon_deg, target))
+            elif target == own:
+                out.append((float(goal[0]), float(goal[1])))
+            else:
+                lat, lon = ned_to_geodetic(goal[0], goal[1], own)
+                out.append(geodetic_to_ned(lat, lon, target))
+        return out
+
+
+def geodetic_to_ned(lat_deg: float, lon_deg: float, origin: GeoPoint) -> tuple[float, float]:
+    """``(north_m, east_m)`` of a point at the origin's altitude, seen from ``origin``."""
+    n, e, _ = pymap3d.geodetic2ned(
+        lat_deg, lon_deg, origin.alt_amsl_m, origin.lat_deg, origin.lon_deg, origin.alt_amsl_m
+    )
+    return float(n), float(e)
+
+
+def ned_to_geodetic(north_m: float, east_m: float, origin: GeoPoint) -> tuple[float, float]:
+    """``(lat_deg, lon_deg)`` of a horizontal NED point from ``origin``."""
+    lat, lon, _ = pymap3d.ned2geodetic(
+        north_m, east_m, 0.0, origin.lat_deg, origin.lon_deg, origin.alt_amsl_m
+    )
+    return float(lat), float(lon)
+
+
+# ---------------------------------------------------------------------------- loading
+
+
+def _check_profile(profile: Profile) -> list[Issue]:
+    """Checks across fields (each field is already valid on its own)."""
+    issues: list[Issue] = []
+    safety = profile.safety
+    params = profile.behaviour_params()
+    if safety.max_altitude_m <= safety.min_altitude_m:
+        issues.append(
+            Issue(
+                "safety.max_altitude_m",
+                f"must be > safety.min_altitude_m = {show(safety.min_altitude_m)}"
+                f" (got {show(safety.max_altitude_m)})",
+            )
+        )
+    elif not safety.min_altitude_m <= params.altitude_m <= safety.max_altitude_m:
+        set_here = profile.behaviour.altitude_m is not None
+        issues.append(
+            Issue(
+                "behaviour.altitude_m",
+                f"{show(params.altitude_m)} m{'' if set_here else ' (the default)'} is outside"
+                f" the safety altitude band [{show(safety.min_altitude_m)},"
+                f" {show(safety.max_altitude_m)}] m",
+            )
+        )
+    if params.ttl_s < params.comm_period_s:
+        issues.append(
+            Issue(
+                "behaviour.neighbor_ttl_s",
+                f"must be >= comm_period_s = {show(params.comm_period_s)}"
+                f" (got {show(params.ttl_s)}), or every neighbour expires between messages",
+            )
+        )
+    radius = safety.geofence_radius_m
+    for i, (n, e) in enumerate(profile.goals_ned()):
+        distance = math.hypot(n, e)
+        if distance > radius:
+            issues.append(
+                Issue(
+                    f"mission.goals[{i}]",
+                    f"is {distance:.1f} m from the origin, outside"
+                    f" safety.geofence_radius_m = {show(radius)}",
+                )
+            )
+    start = profile.vehicle.sim_start
+    if start is not None and math.hypot(*start) > radius:
+        issues.append(
+            Issue(
+                "vehicle.url",
+                f"sim start is {math.hypot(*start):.1f} m from the origin, outside"
+                f" safety.geofence_radius_m = {show(radius)}",
+            )
+        )
+    return issues
+
+
+def profile_from_document(
+    document: dict[str, Any], source: str, base_dir: Path | str | None = None
+) -> Profile:
+    """Validate a parsed profile document; relative paths resolve against ``base_dir``."""
+    try:
+        profile = Profile.model_validate(document, context={"base_dir": base_dir})
+    except ValidationError as exc:
+        raise from_validation_error(source, exc, model=Profile, drop=GOAL_TAGS) from None
+    issues = _check_profile(profile)
+    if issues:
+        raise ConfigError(source, issues)
+    profile._source = source
+    return profile
+
+
+def load_profile(path: Path | str) -> Profile:
+    """Read and validate a profile file; raises ``ConfigError``."""
+    source, document = read_toml_file(path)
+    return profile_from_document(document, source, Path(path).parent)
+
+
+def load_profile_text(text: str, source_name: str, base_dir: Path | str | None = None) -> Profile:
+    """Validate profile TOML given as text (relative paths resolve against ``base_dir``)."""
+    return profile_from_document(parse_toml(text, source_name), source_name, base_dir)
