@@ -76,9 +76,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if func is None:
         parser.print_help(sys.stderr)
         return 2
+    from swarm_agent.config.errors import ConfigError
+
     try:
         return int(func(args))
-    except UsageError as exc:
+    except (UsageError, ConfigError) as exc:
         print(f"swarm-agent {args.verb}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
