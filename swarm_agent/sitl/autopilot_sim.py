@@ -1,0 +1,812 @@
+"""A simulated multicopter presented as a MAVLink autopilot, built on MAVSDK's own server
+components, so that an agent using MAVSDK flies it exactly as it would fly PX4.
+
+Two layers:
+
+- ``AutopilotCore`` — pure: PX4's command and flight-mode semantics on top of the
+  physics of :class:`swarm_agent.sim.models.VehicleArrayModel` (behind the small
+  ``_Physics`` adapter). No I/O, no clock: every call takes ``now``.
+- ``AutopilotSim`` — the MAVLink face: a ``Mavsdk`` with ``ComponentType.AUTOPILOT``
+  whose default server component (component id 1) carries ``TelemetryServer`` (position,
+  home, GPS, battery, landed state...), ``ParamServer`` (the PX4 parameters below) and
+  ``MavlinkDirectServer`` (receives commands and setpoints, sends COMMAND_ACKs). Runs
+  in real time on the asyncio loop, reading time only from ``loop.time()``.
+
+Why not MAVSDK's ``ActionServer`` for the commands: in MAVSDK 4.1.0 it acks
+DO_SET_MODE itself and refuses HOLD (AUTO_LOITER) whatever ``AllowableFlightModes``
+says, and it ignores NAV_LAND. So every command is taken with
+``MavlinkDirectServer.subscribe_command`` (MAVSDK then leaves the ack to us), and an
+``ActionServer`` is created only for an instant to write the armed flag and the PX4
+custom mode into the heartbeat (``set_armed_state``/``set_flight_mode_internal``) and
+destroyed again, so that its own command handlers never answer anything.
+
+PX4 behaviour emulated (PX4 parameter names; all are served by ``ParamServer`` and
+can be set with ``--param NAME=VALUE`` or over MAVLink):
+
+- ARM (MAV_CMD_COMPONENT_ARM_DISARM 400) on the ground; DISARM on the ground only.
+  Auto-disarm ``COM_DISARM_LAND`` s after landing and ``COM_DISARM_PRFLT`` s after
+  arming without taking off.
+- TAKEOFF (MAV_CMD_NAV_TAKEOFF 22): climbs at ``MPC_TKO_SPEED`` to ``param7`` (metres
+  AMSL, as MAVLink defines it; MAVSDK fills it for a non-PX4 autopilot, and this one
+  reports MAV_AUTOPILOT_GENERIC) or, when param7 is NaN, ``MIS_TAKEOFF_ALT`` above
+  home (what PX4 does); then HOLD.
+- LAND (MAV_CMD_NAV_LAND 21, or mode AUTO.LAND): descends at ``MPC_LAND_SPEED``;
+  ON_GROUND after touch-down.
+- DO_SET_MODE (176) with PX4 custom modes: OFFBOARD, HOLD (AUTO.LOITER), LAND,
+  TAKEOFF, and POSCTL/ALTCTL/MANUAL (a pilot taking over; flown as a hold).
+  OFFBOARD is refused (TEMPORARILY_REJECTED) unless armed and the position setpoint
+  stream has run for at least ``OFFBOARD_STREAM_S`` (1 s) at more than 2 Hz —
+  stricter than PX4, which wants only a recent setpoint, so that an agent which
+  passes here passes there.
+- In OFFBOARD, no setpoint for ``COM_OF_LOSS_T`` s (default 1 s) → HOLD (PX4's
+  offboard-loss failsafe with the action "hold"; PX4's default without RC differs by
+  version, hold is what the agent must survive).
+- Setpoints: SET_POSITION_TARGET_GLOBAL_INT (frames GLOBAL_INT = AMSL, and
+  GLOBAL_RELATIVE_ALT_INT = above home) and SET_POSITION_TARGET_LOCAL_NED (frame
+  LOCAL_NED, origin at home as PX4's EKF origin). Position only: velocity or
+  acceleration fields are ignored, and setpoints that ignore the position are
+  dropped. Speed: as PX4 in offboard, the horizontal speed is capped by the parameter
+  ``MPC_XY_VEL_MAX`` (default 12 m/s, and the vehicle model's own ceiling).
+- DO_CHANGE_SPEED (178) answers UNSUPPORTED (PX4 applies it to missions, not
+  offboard).
+
+Frames: the truth is NED metres from the mission origin (``--origin``); the ground is
+flat at the origin's altitude and the UAV starts on it at ``--start``, which is home.
+
+Ground truth goes to ``truth_log`` as JSON lines with ``t_s`` = ``loop.time()`` (the
+system-wide CLOCK_MONOTONIC with the default loop, so logs of several processes on one
+machine share a time base): ``{"kind": "state", ...}`` at 10 Hz (position, velocity,
+mode, armed, in_air), ``{"kind": "setpoint", ...}`` per received setpoint (for the
+setpoint rate) and ``{"kind": "event", ...}`` on mode changes.
+
+May import MAVSDK, numpy, ``swarm_agent.core`` and ``swarm_agent.sim.models``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import collections
+import contextlib
+import json
+import math
+from collections.abc import AsyncIterator, Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+from swarm_agent.core.geo import Origin
+from swarm_agent.core.neighbours import Vec3
+from swarm_agent.sim.models import CommandRejected, VehicleArrayModel, VehicleLimits
+
+# MAVLink constants used here (common.xml).
+MAV_CMD_NAV_LAND = 21
+MAV_CMD_NAV_TAKEOFF = 22
+MAV_CMD_DO_SET_MODE = 176
+MAV_CMD_DO_CHANGE_SPEED = 178
+MAV_CMD_COMPONENT_ARM_DISARM = 400
+HANDLED_COMMANDS = (
+    MAV_CMD_NAV_LAND,
+    MAV_CMD_NAV_TAKEOFF,
+    MAV_CMD_DO_SET_MODE,
+    MAV_CMD_DO_CHANGE_SPEED,
+    MAV_CMD_COMPONENT_ARM_DISARM,
+)
+MAV_RESULT_ACCEPTED = 0
+MAV_RESULT_TEMPORARILY_REJECTED = 1
+MAV_RESULT_DENIED = 2
+MAV_RESULT_UNSUPPORTED = 3
+MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
+MAV_FRAME_LOCAL_NED = 1
+MAV_FRAME_GLOBAL_INT = 5
+MAV_FRAME_GLOBAL_RELATIVE_ALT_INT = 6
+POSITION_IGNORED = 0b111
+"""type_mask bits 0–2: x, y, z ignored."""
+FORCE_DISARM_MAGIC = 21196.0
+
+#: PX4 custom modes (main mode, sub mode) → PX4 mode name, for the modes accepted.
+PX4_MODES: dict[tuple[int, int], str] = {
+    (1, 0): "MANUAL",
+    (2, 0): "ALTCTL",
+    (3, 0): "POSCTL",
+    (4, 2): "TAKEOFF",
+    (4, 3): "HOLD",
+    (4, 6): "LAND",
+    (6, 0): "OFFBOARD",
+}
+PILOT_MODES = ("HOLD", "POSCTL", "ALTCTL", "MANUAL")
+"""Modes flown as "stop and hold where you are"."""
+
+#: PX4 parameters the simulator serves and obeys, with PX4's defaults unless noted.
+DEFAULT_PARAMS: dict[str, float] = {
+    "MIS_TAKEOFF_ALT": 2.5,
+    "MPC_XY_VEL_MAX": 12.0,
+    "MPC_TKO_SPEED": 1.5,
+    "MPC_LAND_SPEED": 0.7,
+    "COM_OF_LOSS_T": 1.0,
+    "COM_DISARM_LAND": 2.0,
+    "COM_DISARM_PRFLT": 10.0,
+}
+STARTUP_ONLY_PARAMS = ("MPC_TKO_SPEED", "MPC_LAND_SPEED")
+"""Read when the vehicle model is built; later changes are stored but not flown."""
+
+OFFBOARD_STREAM_S = 1.0
+OFFBOARD_MIN_RATE_HZ = 2.0
+PHYSICS_DT_S = 0.02
+STATE_PERIOD_S = 0.1
+BATTERY_DRAIN_PCT_PER_S = 0.05
+"""While armed: 100 % lasts 33 minutes."""
+
+
+def check_params(params: Mapping[str, float]) -> dict[str, float]:
+    """DEFAULT_PARAMS updated with ``params``; ValueError naming an unknown or bad one."""
+    merged = dict(DEFAULT_PARAMS)
+    for name, value in params.items():
+        if name not in DEFAULT_PARAMS:
+            raise ValueError(
+                f"unknown parameter {name!r} (known: {', '.join(sorted(DEFAULT_PARAMS))})"
+            )
+        if not math.isfinite(value) or value <= 0:
+            raise ValueError(f"parameter {name}: must be a finite number > 0, got {value}")
+        merged[name] = float(value)
+    return merged
+
+
+class _Physics:
+    """The one-vehicle view of ``VehicleArrayModel`` the core needs (swap point)."""
+
+    def __init__(self, start_ned: Vec3, params: Mapping[str, float], seed: int) -> None:
+        limits = VehicleLimits(
+            takeoff_speed_mps=params["MPC_TKO_SPEED"], land_speed_mps=params["MPC_LAND_SPEED"]
+        )
+        self._m = VehicleArrayModel(
+            [start_ned],
+            limits,
+            rng=np.random.default_rng(seed),
+            offboard_timeout_s=params["COM_OF_LOSS_T"],
+        )
+        self.ground_down_m = float(start_ned[2])
+
+    @property
+    def mode(self) -> str:
+        """GROUND, TAKEOFF, POSITION, HOLD or LAND."""
+        return self._m.mode_name(0)
+
+    @property
+    def position(self) -> Vec3:
+        p = self._m.pos[0]
+        return (float(p[0]), float(p[1]), float(p[2]))
+
+    @property
+    def velocity(self) -> Vec3:
+        v = self._m.vel[0]
+        return (float(v[0]), float(v[1]), float(v[2]))
+
+    @property
+    def accel(self) -> Vec3:
+        a = self._m.acc[0]
+        return (float(a[0]), float(a[1]), float(a[2]))
+
+    @property
+    def armed(self) -> bool:
+        return bool(self._m.armed[0])
+
+    @property
+    def in_air(self) -> bool:
+        return bool(self._m.in_air()[0])
+
+    def arm(self) -> None:
+        self._m.arm(0)
+
+    def disarm(self) -> None:
+        self._m.disarm(0)
+
+    def takeoff(self, altitude_above_ground_m: float) -> None:
+        self._m.takeoff(0, altitude_above_ground_m - self.ground_down_m)
+
+    def set_setpoint(self, position_ned: Vec3, speed_mps: float) -> None:
+        self._m.set_setpoint(0, position_ned, speed_mps)
+
+    def set_speed_limit(self, speed_mps: float) -> None:
+        self._m.cmd_speed[0] = speed_mps
+
+    def set_offboard_timeout(self, timeout_s: float) -> None:
+        self._m.offboard_timeout = timeout_s
+
+    def start_offboard(self) -> None:
+        self._m.start_offboard(0)
+
+    def hold(self) -> None:
+        self._m.hold(0)
+
+    def land(self) -> None:
+        self._m.land(0)
+
+    def step(self, dt: float) -> None:
+        self._m.step(dt)
+
+
+class AutopilotCore:
+    """PX4's command and mode semantics over the vehicle model. Pure: time comes in."""
+
+    def __init__(
+        self,
+        start_ned: Vec3,
+        params: Mapping[str, float] | None = None,
+        *,
+        home_alt_amsl_m: float = 0.0,
+        seed: int = 0,
+    ) -> None:
+        self.params = check_params(params or {})
+        self.home_ned: Vec3 = start_ned
+        self.home_alt_amsl_m = home_alt_amsl_m
+        """Altitude of home above mean sea level (NAV_TAKEOFF's param7 is AMSL)."""
+        self._phys = _Physics(start_ned, self.params, seed)
+        self._last_step_s: float | None = None
+        self._setpoint_times: collections.deque[float] = collections.deque(maxlen=256)
+        self._stream_start_s: float | None = None
+        self._selected = "HOLD"
+        """Name shown for hold-like and ground phases (last mode chosen or reached)."""
+        self._prev_phys_mode = self._phys.mode
+        self._armed_s: float | None = None
+        self._landed_s: float | None = None
+        self._took_off = False
+        self.battery_pct = 100.0
+        self.setpoint_ned: Vec3 | None = None
+
+    # -- state ------------------------------------------------------------------------
+    @property
+    def position_ned(self) -> Vec3:
+        return self._phys.position
+
+    @property
+    def velocity_ned(self) -> Vec3:
+        return self._phys.velocity
+
+    @property
+    def accel_ned(self) -> Vec3:
+        return self._phys.accel
+
+    @property
+    def armed(self) -> bool:
+        return self._phys.armed
+
+    @property
+    def in_air(self) -> bool:
+        return self._phys.in_air
+
+    @property
+    def mode(self) -> str:
+        """The PX4 mode name the heartbeat reports."""
+        phys = self._phys.mode
+        if phys == "TAKEOFF":
+            return "TAKEOFF"
+        if phys == "POSITION":
+            return "OFFBOARD"
+        if phys == "LAND":
+            return "LAND"
+        return self._selected
+
+    @property
+    def landed_state(self) -> str:
+        """MAV_LANDED_STATE name: ON_GROUND, TAKING_OFF, IN_AIR or LANDING."""
+        phys = self._phys.mode
+        if phys == "GROUND":
+            return "ON_GROUND"
+        if phys == "TAKEOFF":
+            return "TAKING_OFF"
+        if phys == "LAND":
+            return "LANDING"
+        return "IN_AIR" if self._phys.in_air else "ON_GROUND"
+
+    def stream_ok(self, now: float) -> bool:
+        """Position setpoints for the last OFFBOARD_STREAM_S at > 2 Hz, the last one recent."""
+        times = self._setpoint_times
+        if not times or self._stream_start_s is None:
+            return False
+        if now - times[-1] > self.params["COM_OF_LOSS_T"]:
+            return False
+        if now - self._stream_start_s < OFFBOARD_STREAM_S:
+            return False
+        recent = sum(1 for t in times if now - t <= OFFBOARD_STREAM_S)
+        return recent > OFFBOARD_MIN_RATE_HZ * OFFBOARD_STREAM_S
+
+    # -- inputs -----------------------------------------------------------------------
+    def set_param(self, name: str, value: float) -> None:
+        self.params.update(check_params({name: value}))
+        if name == "MPC_XY_VEL_MAX":
+            self._phys.set_speed_limit(value)
+        elif name == "COM_OF_LOSS_T":
+            self._phys.set_offboard_timeout(value)
+
+    def handle_setpoint(self, now: float, position_ned: Vec3) -> None:
+        """A position setpoint (mission NED) received at ``now``."""
+        if not all(math.isfinite(c) for c in position_ned):
+            return
+        times = self._setpoint_times
+        if not times or now - times[-1] > self.params["COM_OF_LOSS_T"]:
+            self._stream_start_s = now
+        times.append(now)
+        self.setpoint_ned = position_ned
+        self._phys.set_setpoint(position_ned, self.params["MPC_XY_VEL_MAX"])
+
+    def handle_command(self, now: float, command: int, p: Sequence[float]) -> tuple[int, str]:
+        """Carry out COMMAND_LONG/INT ``command`` with params p1..p7 (NaN = unset).
+
+        Returns (MAV_RESULT, reason).
+        """
+        p = [float("nan") if v is None else float(v) for v in p] + [float("nan")] * 7
+        if command == MAV_CMD_COMPONENT_ARM_DISARM:
+            return self._arm_disarm(now, p[0] == 1.0, p[1] == FORCE_DISARM_MAGIC)
+        if command == MAV_CMD_NAV_TAKEOFF:
+            if not math.isfinite(p[6]):
+                return self._takeoff(self.params["MIS_TAKEOFF_ALT"])
+            relative = p[6] - self.home_alt_amsl_m
+            if relative <= 0:
+                return MAV_RESULT_DENIED, f"takeoff altitude {p[6]:g} m AMSL is not above home"
+            return self._takeoff(relative)
+        if command == MAV_CMD_NAV_LAND:
+            return self._land()
+        if command == MAV_CMD_DO_SET_MODE:
+            if not math.isfinite(p[0]) or not int(p[0]) & MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+                return MAV_RESULT_UNSUPPORTED, "only PX4 custom modes are supported"
+            main = int(p[1]) if math.isfinite(p[1]) else 0
+            sub = int(p[2]) if math.isfinite(p[2]) else 0
+            if main != 4:
+                sub = 0
+            name = PX4_MODES.get((main, sub))
+            if name is None:
+                return MAV_RESULT_UNSUPPORTED, f"mode main={main} sub={sub} not simulated"
+            return self.set_mode(now, name)
+        if command == MAV_CMD_DO_CHANGE_SPEED:
+            return MAV_RESULT_UNSUPPORTED, "DO_CHANGE_SPEED not applied in offboard"
+        return MAV_RESULT_UNSUPPORTED, f"command {command} not simulated"
+
+    def set_mode(self, now: float, name: str) -> tuple[int, str]:
+        if name == "OFFBOARD":
+            if not self._phys.armed:
+                return MAV_RESULT_TEMPORARILY_REJECTED, "offboard refused: not armed"
+            if not self.stream_ok(now):
+                return (
+                    MAV_RESULT_TEMPORARILY_REJECTED,
+                    "offboard refused: no position setpoint stream "
+                    f"(> {OFFBOARD_MIN_RATE_HZ:g} Hz for {OFFBOARD_STREAM_S:g} s)",
+                )
+            return self._do(self._phys.start_offboard)
+        if name == "LAND":
+            return self._land()
+        if name == "TAKEOFF":
+            return self._takeoff(self.params["MIS_TAKEOFF_ALT"])
+        # A hold-like mode (HOLD, or a pilot's POSCTL/ALTCTL/MANUAL).
+        result = self._do(self._phys.hold)
+        if result[0] == MAV_RESULT_ACCEPTED:
+            self._selected = name
+        return result
+
+    def _arm_disarm(self, now: float, arm: bool, force: bool) -> tuple[int, str]:
+        if arm:
+            if self._phys.armed:
+                return MAV_RESULT_ACCEPTED, "already armed"
+            result = self._do(self._phys.arm)
+            if result[0] == MAV_RESULT_ACCEPTED:
+                self._armed_s = now
+                self._took_off = False
+            return result
+        if not self._phys.armed:
+            return MAV_RESULT_ACCEPTED, "already disarmed"
+        if force and self._phys.mode != "GROUND":
+            return MAV_RESULT_DENIED, "kill in flight is not simulated"
+        return self._do(self._phys.disarm)
+
+    def _takeoff(self, altitude_m: float) -> tuple[int, str]:
+        result = self._do(lambda: self._phys.takeoff(altitude_m))
+        if result[0] == MAV_RESULT_ACCEPTED:
+            self._took_off = True
+        return result
+
+    def _land(self) -> tuple[int, str]:
+        if self._phys.mode == "GROUND":
+            return MAV_RESULT_DENIED, "land refused: on the ground"
+        return self._do(self._phys.land)
+
+    @staticmethod
+    def _do(action: Callable[[], None]) -> tuple[int, str]:
+        try:
+            action()
+        except CommandRejected as exc:
+            return MAV_RESULT_DENIED, str(exc)
+        return MAV_RESULT_ACCEPTED, "ok"
+
+    # -- time -------------------------------------------------------------------------
+    def step(self, now: float) -> list[str]:
+        """Advance the physics to ``now``; returns events (mode changes, failsafes)."""
+        events: list[str] = []
+        if self._last_step_s is None:
+            self._last_step_s = now
+            return events
+        dt = now - self._last_step_s
+        if dt <= 0:
+            return events
+        self._last_step_s = now
+        # Sub-steps keep the physics stable when the loop was late.
+        n = max(1, math.ceil(dt / PHYSICS_DT_S - 1e-9))
+        for _ in range(n):
+            self._phys.step(dt / n)
+        if self._phys.armed:
+            self.battery_pct = max(0.0, self.battery_pct - BATTERY_DRAIN_PCT_PER_S * dt)
+        before, after = self._prev_phys_mode, self._phys.mode
+        if before != after:
+            self._prev_phys_mode = after
+            if before == "POSITION" and after == "HOLD":
+                self._selected = "HOLD"
+                events.append("offboard_lost")
+            elif before == "TAKEOFF" and after == "HOLD":
+                self._selected = "HOLD"
+                events.append("takeoff_done")
+            elif after == "GROUND" and before == "LAND":
+                self._selected = "LAND"
+                self._landed_s = now
+                events.append("landed")
+        if after == "GROUND" and self._phys.armed:
+            if self._landed_s is not None:
+                if now - self._landed_s >= self.params["COM_DISARM_LAND"]:
+                    self._phys.disarm()
+                    events.append("auto_disarm_landed")
+            elif (
+                not self._took_off
+                and self._armed_s is not None
+                and now - self._armed_s >= self.params["COM_DISARM_PRFLT"]
+            ):
+                self._phys.disarm()
+                events.append("auto_disarm_preflight")
+        if after != "GROUND":
+            self._landed_s = None
+        return events
+
+
+# ------------------------------------------------------------------------------------
+# MAVLink face
+# ------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class SimConfig:
+    """What ``swarm-agent autopilot-sim`` is told."""
+
+    connect: str
+    """MAVSDK connection URL the autopilot talks on, e.g. ``udpout://127.0.0.1:14540``."""
+    sysid: int
+    origin: Origin
+    start_ne: tuple[float, float] = (0.0, 0.0)
+    truth_log: Path | None = None
+    params: Mapping[str, float] = field(default_factory=dict)
+    gps_hacc_m: float = 0.7
+    """Horizontal accuracy reported in GPS_RAW_INT (the position itself is exact)."""
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.sysid <= 254:
+            raise ValueError(f"sysid: must be within 1..254, got {self.sysid}")
+        if not all(math.isfinite(c) for c in self.start_ne):
+            raise ValueError(f"start: must be finite, got {self.start_ne}")
+        if not (math.isfinite(self.gps_hacc_m) and self.gps_hacc_m >= 0):
+            raise ValueError(f"gps_hacc_m: must be >= 0, got {self.gps_hacc_m}")
+        check_params(self.params)
+
+
+async def _subscription(
+    subscribe: Callable[[Callable[[Any, Any], None]], Any],
+    unsubscribe: Callable[[Any], None],
+) -> AsyncIterator[Any]:
+    """A MAVSDK callback subscription (callbacks on MAVSDK's thread) as an async iterator."""
+    loop = asyncio.get_running_loop()
+    queue: asyncio.Queue[Any] = asyncio.Queue()
+
+    def callback(data: Any, _user_data: Any) -> None:
+        loop.call_soon_threadsafe(queue.put_nowait, data)
+
+    handle = subscribe(callback)
+    try:
+        while True:
+            yield await queue.get()
+    finally:
+        unsubscribe(handle)
+
+
+class AutopilotSim:
+    """Runs one ``AutopilotCore`` behind a MAVSDK autopilot server component."""
+
+    def __init__(self, config: SimConfig) -> None:
+        self.config = config
+        self.origin = config.origin
+        n, e = config.start_ne
+        self.home_geodetic = self.origin.to_geodetic(n, e, 0.0)
+        self.core = AutopilotCore(
+            (n, e, 0.0), config.params, home_alt_amsl_m=self.home_geodetic[2], seed=config.seed
+        )
+        self._log: IO[str] | None = None
+        self._applied: tuple[str, bool] | None = None
+        self._sc: Any = None
+        self._direct: Any = None
+        self.ready = asyncio.Event()
+        """Set once the MAVLink side is up (for in-process users)."""
+
+    async def run(self, stop: asyncio.Event | None = None) -> None:
+        """Serve until ``stop`` is set (or forever); cleans up on cancellation."""
+        from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+        from mavsdk.plugins.mavlink_direct_server import MavlinkDirectServer
+        from mavsdk.plugins.param_server import ParamServer
+        from mavsdk.plugins.telemetry_server import TelemetryServer
+
+        cfg = Configuration.create_with_component_type(ComponentType.AUTOPILOT)
+        cfg.system_id = self.config.sysid
+        mavsdk = Mavsdk(cfg)
+        try:
+            await mavsdk.add_any_connection(self.config.connect)
+            self._sc = await mavsdk.server_component()
+            telemetry = TelemetryServer(self._sc)
+            self._direct = MavlinkDirectServer(self._sc)
+            params = ParamServer(self._sc)
+            for name, value in self.core.params.items():
+                params.provide_param_float(name, value)
+            self._apply_mode()
+            if self.config.truth_log is not None:
+                self._log = self.config.truth_log.open("w", encoding="utf-8")
+            async with asyncio.TaskGroup() as tg:
+                tasks = [
+                    tg.create_task(self._commands(command), name=f"command-{command}")
+                    for command in HANDLED_COMMANDS
+                ]
+                tasks += [
+                    tg.create_task(self._setpoints(name), name=name)
+                    for name in ("SET_POSITION_TARGET_GLOBAL_INT", "SET_POSITION_TARGET_LOCAL_NED")
+                ]
+                tasks.append(tg.create_task(self._param_changes(params), name="params"))
+                tasks.append(tg.create_task(self._physics(telemetry), name="physics"))
+                self.ready.set()
+                await (
+                    stop.wait() if stop is not None else asyncio.get_running_loop().create_future()
+                )
+                for task in tasks:
+                    task.cancel()
+        finally:
+            if self._log is not None:
+                self._log.close()
+                self._log = None
+            mavsdk.destroy()
+
+    # -- MAVLink plumbing -------------------------------------------------------------
+    def _apply_mode(self) -> None:
+        """Write armed flag and PX4 custom mode into the heartbeat, if they changed."""
+        from mavsdk.plugins.action_server import ActionServer, FlightMode
+
+        state = (self.core.mode, self.core.armed)
+        if state == self._applied:
+            return
+        # Short-lived on purpose: see the module docstring.
+        action = ActionServer(self._sc)
+        try:
+            action.set_flight_mode_internal(FlightMode[_ACTION_SERVER_MODE[state[0]]])
+            action.set_armed_state(state[1])
+        finally:
+            action.destroy()
+        self._applied = state
+
+    def _send_ack(self, to_sys: int, to_comp: int, command: int, result: int) -> None:
+        from mavsdk.plugins.mavlink_direct_server import MavlinkMessage
+
+        fields = {
+            "command": command,
+            "result": result,
+            "progress": 255,
+            "result_param2": 0,
+            "target_system": to_sys,
+            "target_component": to_comp,
+        }
+        self._direct.send_message(
+            MavlinkMessage(
+                message_name="COMMAND_ACK",
+                system_id=self.config.sysid,
+                component_id=1,
+                target_system_id=to_sys,
+                target_component_id=to_comp,
+                fields_json=json.dumps(fields),
+            )
+        )
+
+    def _addressed_to_me(self, msg: Any) -> bool:
+        return int(msg.target_system_id) in (0, self.config.sysid)
+
+    async def _commands(self, command: int) -> None:
+        direct = self._direct
+        async for msg in _subscription(
+            lambda cb: direct.subscribe_command(command, cb), direct.unsubscribe_command
+        ):
+            if not self._addressed_to_me(msg):
+                continue
+            fields = json.loads(msg.fields_json)
+            p = [fields.get(f"param{i}") for i in range(1, 8)]
+            if msg.message_name == "COMMAND_INT":
+                # x, y, z stand in for param5..7 in COMMAND_INT.
+                p[4], p[5], p[6] = fields.get("x"), fields.get("y"), fields.get("z")
+            now = asyncio.get_running_loop().time()
+            result, reason = self.core.handle_command(now, command, p)
+            self._apply_mode()
+            self._write(
+                now,
+                kind="command",
+                command=command,
+                params=[v if v is None or math.isfinite(v) else None for v in p],
+                result=result,
+                reason=reason,
+            )
+            self._send_ack(int(msg.system_id), int(msg.component_id), command, result)
+
+    async def _setpoints(self, message_name: str) -> None:
+        direct = self._direct
+        async for msg in _subscription(
+            lambda cb: direct.subscribe_message(message_name, cb), direct.unsubscribe_message
+        ):
+            if not self._addressed_to_me(msg):
+                continue
+            now = asyncio.get_running_loop().time()
+            ned = self._setpoint_ned(message_name, json.loads(msg.fields_json))
+            if ned is None:
+                continue
+            self.core.handle_setpoint(now, ned)
+            self._write(
+                now,
+                kind="setpoint",
+                north_m=ned[0],
+                east_m=ned[1],
+                down_m=ned[2],
+                sender=int(msg.system_id),
+            )
+
+    def _setpoint_ned(self, message_name: str, f: Mapping[str, Any]) -> Vec3 | None:
+        """Mission-NED position of a setpoint message, None when unusable."""
+        if int(f.get("type_mask", 0)) & POSITION_IGNORED:
+            return None
+        frame = int(f.get("coordinate_frame", -1))
+        try:
+            if message_name == "SET_POSITION_TARGET_LOCAL_NED":
+                if frame != MAV_FRAME_LOCAL_NED:
+                    return None
+                h = self.core.home_ned
+                return (h[0] + float(f["x"]), h[1] + float(f["y"]), h[2] + float(f["z"]))
+            lat = int(f["lat_int"]) * 1e-7
+            lon = int(f["lon_int"]) * 1e-7
+            alt = float(f["alt"])
+            if frame == MAV_FRAME_GLOBAL_RELATIVE_ALT_INT:
+                alt += self.home_geodetic[2]
+            elif frame != MAV_FRAME_GLOBAL_INT:
+                return None
+            return self.origin.to_ned(lat, lon, alt)
+        except (KeyError, TypeError, ValueError):
+            return None
+
+    async def _param_changes(self, params: Any) -> None:
+        async for p in _subscription(
+            params.subscribe_changed_param_float, params.unsubscribe_changed_param_float
+        ):
+            with contextlib.suppress(ValueError):
+                self.core.set_param(str(p.name), float(p.value))
+
+    async def _physics(self, telemetry: Any) -> None:
+        loop = asyncio.get_running_loop()
+        next_tick = loop.time()
+        next_publish = next_tick
+        while True:
+            now = loop.time()
+            for event in self.core.step(now):
+                self._write(now, kind="event", event=event, mode=self.core.mode)
+            self._apply_mode()
+            if now >= next_publish:
+                self._publish(telemetry)
+                self._write_state(now)
+                next_publish += STATE_PERIOD_S
+                if next_publish < now:
+                    next_publish = now + STATE_PERIOD_S
+            next_tick += PHYSICS_DT_S
+            await asyncio.sleep(max(0.0, next_tick - loop.time()))
+
+    def _publish(self, telemetry: Any) -> None:
+        from mavsdk.plugins.telemetry_server import (
+            Battery,
+            FixType,
+            GpsInfo,
+            Heading,
+            LandedState,
+            Position,
+            PositionNed,
+            PositionVelocityNed,
+            RawGps,
+            VelocityNed,
+            VtolState,
+        )
+
+        core = self.core
+        n, e, d = core.position_ned
+        vn, ve, vd = core.velocity_ned
+        lat, lon, alt = self.origin.to_geodetic(n, e, d)
+        home_alt = self.home_geodetic[2]
+        heading = math.degrees(math.atan2(ve, vn)) % 360.0 if math.hypot(vn, ve) > 0.3 else 0.0
+        battery = Battery(
+            voltage_v=12.6 * (0.8 + 0.2 * core.battery_pct / 100.0),
+            remaining_percent=core.battery_pct / 100.0,  # MAVSDK wants 0..1 here
+        )
+        telemetry.publish_position(
+            Position(lat, lon, alt, alt - home_alt), VelocityNed(vn, ve, vd), Heading(heading)
+        )
+        h = core.home_ned
+        telemetry.publish_position_velocity_ned(
+            PositionVelocityNed(PositionNed(n - h[0], e - h[1], d - h[2]), VelocityNed(vn, ve, vd))
+        )
+        telemetry.publish_home(
+            Position(self.home_geodetic[0], self.home_geodetic[1], home_alt, 0.0)
+        )
+        telemetry.publish_sys_status(battery, True, True, True, True, True)
+        telemetry.publish_battery(battery)
+        telemetry.publish_extended_sys_state(VtolState.MC, LandedState[core.landed_state])
+        hacc = self.config.gps_hacc_m
+        telemetry.publish_raw_gps(
+            RawGps(
+                timestamp_us=0,
+                latitude_deg=lat,
+                longitude_deg=lon,
+                absolute_altitude_m=alt,
+                hdop=max(hacc, 0.01),
+                vdop=max(hacc, 0.01) * 1.5,
+                velocity_m_s=math.hypot(vn, ve),
+                cog_deg=heading,
+                altitude_ellipsoid_m=alt,
+                horizontal_uncertainty_m=hacc,
+                vertical_uncertainty_m=hacc * 1.5,
+                velocity_uncertainty_m_s=0.2,
+                heading_uncertainty_deg=0.0,
+                yaw_deg=0.0,
+            ),
+            GpsInfo(num_satellites=14, fix_type=FixType.FIX_3D),
+        )
+
+    # -- truth log --------------------------------------------------------------------
+    def _write_state(self, now: float) -> None:
+        core = self.core
+        n, e, d = core.position_ned
+        vn, ve, vd = core.velocity_ned
+        self._write(
+            now,
+            kind="state",
+            north_m=n,
+            east_m=e,
+            down_m=d,
+            vn_mps=vn,
+            ve_mps=ve,
+            vd_mps=vd,
+            mode=core.mode,
+            armed=core.armed,
+            in_air=core.in_air,
+        )
+
+    def _write(self, now: float, **record: Any) -> None:
+        if self._log is None:
+            return
+        line = {"t_s": round(now, 4), "sysid": self.config.sysid, **record}
+        for key, value in line.items():
+            if isinstance(value, float):
+                line[key] = round(value, 4)
+        self._log.write(json.dumps(line) + "\n")
+        self._log.flush()
+
+
+#: PX4 mode name → mavsdk.plugins.action_server.FlightMode member name.
+_ACTION_SERVER_MODE: dict[str, str] = {
+    "TAKEOFF": "TAKEOFF",
+    "HOLD": "HOLD",
+    "LAND": "LAND",
+    "OFFBOARD": "OFFBOARD",
+    "MANUAL": "MANUAL",
+    "ALTCTL": "ALTCTL",
+    "POSCTL": "POSCTL",
+}

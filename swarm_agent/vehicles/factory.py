@@ -1,0 +1,28 @@
+"""Pick the vehicle backend by URL scheme (``sim://``, ``udp://``, ``tcp://``, ``serial://``)."""
+
+from __future__ import annotations
+
+from urllib.parse import urlsplit
+
+from swarm_agent.core.geo import Origin
+from swarm_agent.core.params import BehaviourParams
+from swarm_agent.vehicles.base import Vehicle
+
+MAVSDK_SCHEMES = ("udp", "udpin", "udpout", "tcp", "tcpin", "tcpout", "serial")
+
+
+def open_vehicle(url: str, origin: Origin, params: BehaviourParams) -> Vehicle:
+    """The vehicle behind ``url`` (not yet connected). ValueError for an unknown scheme."""
+    scheme = urlsplit(url).scheme
+    if scheme == "sim":
+        from swarm_agent.vehicles.sim import open_sim_vehicle
+
+        return open_sim_vehicle(url, origin, params)
+    if scheme in MAVSDK_SCHEMES:
+        from swarm_agent.vehicles.mavsdk_vehicle import MavsdkVehicle
+
+        return MavsdkVehicle(url, origin)
+    raise ValueError(
+        f"vehicle url {url!r}: unknown scheme {scheme!r} "
+        f"(expected sim:// or one of {', '.join(s + '://' for s in MAVSDK_SCHEMES)})"
+    )
