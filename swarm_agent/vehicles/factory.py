@@ -17,7 +17,7 @@ def open_vehicle(url: str, origin: Origin, params: BehaviourParams) -> Vehicle:
     if scheme == "sim":
         from swarm_agent.vehicles.sim import open_sim_vehicle
 
-        return open_sim_vehicle(url, origin, params)
+        return open_sim_vehicle(url, (origin.lat_deg, origin.lon_deg, origin.alt_amsl_m), params)
     if scheme in MAVSDK_SCHEMES:
         from swarm_agent.vehicles.mavsdk_vehicle import MavsdkVehicle
 

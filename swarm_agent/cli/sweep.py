@@ -1,0 +1,93 @@
+"""``swarm-agent sweep GRID.toml``: fly a grid of scenarios × seeds in a process pool.
+
+Writes ``OUT/runs.csv`` (one row per run, resumable), ``OUT/summary.csv``,
+``OUT/summary.json`` and the summary figures; see ``swarm_agent.sim.sweep`` for the
+grid file format. Exit 0 when every run completed, 1 when some run raised.
+May import ``swarm_agent.sim.sweep`` and the standard library.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from typing import Any
+
+from swarm_agent.cli import UsageError
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``sweep`` verb."""
+    p = subparsers.add_parser(
+        "sweep",
+        help="run a grid of scenarios × seeds and summarise it",
+        description=(
+            "Run every setup of GRID.toml REPEAT times (seeds SEED_BASE…) in parallel; "
+            "an interrupted sweep resumes where it stopped when started again with the "
+            "same --out."
+        ),
+    )
+    p.add_argument("grid", metavar="GRID.toml", help="grid file (see swarm_agent.sim.sweep)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    p.add_argument(
+        "--repeat", type=int, default=None, help="runs per setup (default: the grid's, or 30)"
+    )
+    p.add_argument(
+        "--seed-base", type=int, default=None, help="first seed (default: the grid's, or 0)"
+    )
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=None,
+        help=f"worker processes (default: all cores, {os.cpu_count()})",
+    )
+    p.add_argument("--only", metavar="REGEX", help="only setups whose name matches REGEX")
+    p.add_argument(
+        "--keep-runs",
+        action="store_true",
+        help="keep each run's files in DIR/runs/<setup>/seed_<n>/",
+    )
+    p.add_argument("--figures", action="store_true", help="with --keep-runs: per-run figures too")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the sweep; 0 if every run completed, 1 if some failed."""
+    from swarm_agent.sim.sweep import GridError, load_grid, run_sweep
+
+    if args.repeat is not None and args.repeat < 1:
+        raise UsageError(f"--repeat must be ≥ 1, got {args.repeat}")
+    if args.seed_base is not None and args.seed_base < 0:
+        raise UsageError(f"--seed-base must be ≥ 0, got {args.seed_base}")
+    if args.jobs is not None and args.jobs < 1:
+        raise UsageError(f"--jobs must be ≥ 1, got {args.jobs}")
+    if args.figures and not args.keep_runs:
+        raise UsageError("--figures needs --keep-runs (figures are written per run)")
+    try:
+        grid = load_grid(args.grid)
+        result = run_sweep(
+            grid,
+            args.out,
+            repeat=args.repeat,
+            seed_base=args.seed_base,
+            jobs=args.jobs,
+            keep_runs=args.keep_runs,
+            figures=args.figures,
+            progress=not args.no_progress and sys.stderr.isatty(),
+            only=args.only,
+        )
+    except GridError as exc:
+        raise UsageError(str(exc)) from None
+    print(
+        f"{grid.name}: {result.ran} run(s) done, {result.skipped} already there, "
+        f"{result.failed} failed; summary in {result.out_dir / 'summary.csv'}"
+    )
+    if result.failed:
+        print(
+            f"swarm-agent sweep: {result.failed} run(s) failed; see the error column of "
+            f"{result.out_dir / 'runs.csv'}",
+            file=sys.stderr,
+        )
+        return 1
+    return 0

@@ -1,0 +1,519 @@
+"""The agent: one UAV's coroutines on one event loop, in one ``asyncio.TaskGroup``.
+
+Named coroutines: ``mission`` (the sequencer: connect, arm, take off, offboard,
+land), ``telemetry``, ``broadcast``, ``receive``, ``expiry``, ``planner``,
+``setpoints`` and ``supervisor``. Every coroutine but the sequencer runs under a
+guard: if it raises, the mission goes to ALARM with the reason and the sequencer
+lands the UAV where it is. Time comes from the running loop only, wall-clock
+timestamps (logs, the wire) from the injected ``wall`` callable, so the simulator
+runs this code unchanged in virtual time.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import math
+import time
+from collections.abc import Awaitable, Callable, Coroutine
+from dataclasses import dataclass, field
+from typing import Any, TypeVar
+
+from swarm_agent.core import messages as msg
+from swarm_agent.core.mission import AIRBORNE_STATES, Mission, MissionEvent, MissionState
+from swarm_agent.core.neighbour_table import NeighbourTable, neighbour_state_from_flocam
+from swarm_agent.core.neighbours import OwnState, Vec3
+from swarm_agent.core.planner import Decision, decide
+from swarm_agent.radios.base import Radio, RadioError
+from swarm_agent.runtime.config import AgentConfig
+from swarm_agent.runtime.logs import AgentLog, JsonlSink
+from swarm_agent.vehicles.base import Telemetry, Vehicle, VehicleError
+
+T = TypeVar("T")
+
+
+class _Alarm(Exception):
+    """Raised inside the sequencer when the mission went to ALARM meanwhile."""
+
+
+@dataclass
+class AgentResult:
+    """How an agent's run ended."""
+
+    uav_id: int
+    final_state: MissionState
+    reached_goals: int
+    goals: int
+    mission_time_s: float
+    alarm_reason: str | None
+    radio_stats: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def reached_goal(self) -> bool:
+        return self.reached_goals >= self.goals
+
+
+class Agent:
+    """One UAV's agent. ``await agent.run()`` flies the mission and returns."""
+
+    def __init__(
+        self,
+        config: AgentConfig,
+        vehicle: Vehicle,
+        radio: Radio,
+        keyring: msg.Keyring,
+        *,
+        wall: Callable[[], float] = time.time,
+        log: AgentLog | None = None,
+    ):
+        self.cfg = config
+        self.params = config.params
+        self.vehicle = vehicle
+        self.radio = radio
+        self.keyring = keyring
+        self.wall = wall
+        self.mission = Mission(goals=config.goals_ne)
+        self.table = NeighbourTable()
+        self.verifier = msg.FrameVerifier(keyring)
+        self.telem: Telemetry | None = None
+        self.decision: Decision | None = None
+        self.setpoint_ned: Vec3 | None = None
+        self.setpoint_speed_mps: float = config.params.max_speed_mps
+        self.streaming = False
+        self.counters: dict[str, int] = {}
+        self._changed: asyncio.Event | None = None
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._msg_id = {"flocam": 0, "service": 0}
+        self._log_arg = log
+        self.log: AgentLog = log or AgentLog(
+            config.uav_id, self._state_name, self._now_or_zero, wall, None
+        )
+        self._tg_tasks: list[asyncio.Task[None]] = []
+        self._offboard_on = False
+        self._mode_grace_s = 0.0
+        self._last_ts: float | None = None
+
+    # ----------------------------------------------------------------- helpers
+    def _state_name(self) -> str:
+        return self.mission.state.name
+
+    def _now_or_zero(self) -> float:
+        return self._loop.time() if self._loop is not None else 0.0
+
+    def now(self) -> float:
+        assert self._loop is not None
+        return self._loop.time()
+
+    def count(self, key: str, n: int = 1) -> None:
+        self.counters[key] = self.counters.get(key, 0) + n
+
+    def event(self, ev: MissionEvent, reason: str = "") -> None:
+        """Feed an event to the mission state machine; log and signal a transition."""
+        tr = self.mission.handle(ev, self.now(), reason)
+        if tr is None:
+            return
+        fields: dict[str, Any] = {
+            "old": tr.old.name,
+            "new": tr.new.name,
+            "cause": tr.event.name,
+            "reason": tr.reason,
+            "mission_time_s": round(self.mission.mission_time_s(self.now()), 3),
+            "goal_index": self.mission.goal_index,
+        }
+        if tr.new is MissionState.ALARM:
+            self.log.error("alarm", **fields)
+            self.log.sync()
+        else:
+            self.log.info("state", **fields)
+        assert self._changed is not None
+        self._changed.set()
+
+    def alarm(self, reason: str) -> None:
+        self.event(MissionEvent.FAULT, reason)
+
+    def request_shutdown(self, reason: str = "shutdown requested") -> None:
+        """SIGINT/SIGTERM: land where it is, close the links, flush the log, exit."""
+        if self._loop is None:
+            return
+        self.log.warning("shutdown", reason=reason)
+        self.event(MissionEvent.LAND, reason)
+
+    async def _wait_state(self, pred: Callable[[MissionState], bool]) -> MissionState:
+        assert self._changed is not None
+        while not pred(self.mission.state):
+            self._changed.clear()
+            await self._changed.wait()
+        return self.mission.state
+
+    async def _step(self, aw: Awaitable[T], timeout_s: float | None = None) -> T:
+        """Await a vehicle command, abandoning it if the mission goes to ALARM."""
+        task: asyncio.Future[T] = asyncio.ensure_future(aw)
+        alarm = asyncio.ensure_future(
+            self._wait_state(lambda s: s in (MissionState.ALARM, MissionState.LANDING))
+        )
+        waiters: set[asyncio.Future[Any]] = {task, alarm}
+        try:
+            done, _ = await asyncio.wait(
+                waiters, timeout=timeout_s, return_when=asyncio.FIRST_COMPLETED
+            )
+            if task in done:
+                return task.result()
+            if alarm in done:
+                raise _Alarm(self.mission.alarm_reason or self.mission.state.name)
+            raise VehicleError(f"command timed out after {timeout_s} s")
+        finally:
+            pending = {f for f in waiters if not f.done()}
+            for f in pending:
+                f.cancel()
+            if pending:
+                await asyncio.wait(pending)
+            if task.done() and not task.cancelled():
+                task.exception()  # retrieved: an abandoned command's error is not news
+
+    # -------------------------------------------------------------------- run
+    async def run(self) -> AgentResult:
+        self._loop = asyncio.get_running_loop()
+        self._changed = asyncio.Event()
+        if self._log_arg is None and self.cfg.logging.dir is not None:
+            sink = JsonlSink(
+                self.cfg.logging.dir / f"uav{self.cfg.uav_id}.jsonl",
+                self.now,
+                self.cfg.logging.flush_interval_s,
+            )
+            self.log = AgentLog(
+                self.cfg.uav_id,
+                self._state_name,
+                self.now,
+                self.wall,
+                sink,
+                console=self.cfg.logging.console,
+            )
+        self.log.info(
+            "agent_start",
+            flock=self.cfg.flock,
+            goals=[list(g) for g in self.cfg.goals_ne],
+            params=self.params.to_dict(),
+        )
+        try:
+            await self.radio.open()
+            async with asyncio.TaskGroup() as tg:
+                self._spawn(tg, "receive", self._receive)
+                self._spawn(tg, "expiry", self._expiry)
+                self._spawn(tg, "supervisor", self._supervisor)
+                tg.create_task(self._sequencer(tg), name="mission")
+        finally:
+            with contextlib.suppress(Exception):
+                await self.radio.close()
+            with contextlib.suppress(Exception):
+                await self.vehicle.close()
+            self.log.info(
+                "agent_stop",
+                final_state=self.mission.state.name,
+                mission_time_s=round(self.mission.mission_time_s(self.now()), 3),
+                alarm_reason=self.mission.alarm_reason,
+                radio=self.radio_stats(),
+            )
+            self.log.close()
+        return AgentResult(
+            uav_id=self.cfg.uav_id,
+            final_state=self.mission.state,
+            reached_goals=self.mission.goal_index,
+            goals=len(self.cfg.goals_ne),
+            mission_time_s=self.mission.mission_time_s(self.now()),
+            alarm_reason=self.mission.alarm_reason,
+            radio_stats=self.radio_stats(),
+        )
+
+    def radio_stats(self) -> dict[str, Any]:
+        st = self.radio.stats
+        return {
+            "frames_sent": st.frames_sent,
+            "frames_received": st.frames_received,
+            "send_failures": st.send_failures,
+            "radio_dropped": dict(st.dropped_by_reason),
+            "rejected": dict(self.verifier.counts),
+            "neighbour_duplicates": self.table.duplicates,
+            "accepted": dict(self.counters),
+        }
+
+    def _spawn(
+        self, tg: asyncio.TaskGroup, name: str, fn: Callable[[], Coroutine[Any, Any, None]]
+    ) -> None:
+        self._tg_tasks.append(tg.create_task(self._guard(name, fn), name=name))
+
+    async def _guard(self, name: str, fn: Callable[[], Coroutine[Any, Any, None]]) -> None:
+        try:
+            await fn()
+        except asyncio.CancelledError:
+            raise
+        except Exception as exc:
+            self.log.error("error", task=name, error=repr(exc))
+            self.alarm(f"task {name} died: {exc!r}")
+
+    # --------------------------------------------------------------- sequencer
+    async def _sequencer(self, tg: asyncio.TaskGroup) -> None:
+        try:
+            await self._fly(tg)
+        except _Alarm:
+            pass
+        except Exception as exc:  # the sequencer itself failed: still land
+            self.log.error("error", task="mission", error=repr(exc))
+            self.alarm(f"mission sequencer failed: {exc!r}")
+        finally:
+            try:
+                await self._land_and_finish()
+            finally:
+                for t in self._tg_tasks:
+                    t.cancel()
+
+    async def _fly(self, tg: asyncio.TaskGroup) -> None:
+        cfg, S = self.cfg, MissionState
+        self.event(MissionEvent.PREPARE)
+        await self._step(self.vehicle.connect(), cfg.safety.ready_timeout_s)
+        self._spawn(tg, "telemetry", self._telemetry)
+        await self._step(self.vehicle.wait_ready(cfg.safety.ready_timeout_s))
+        self._spawn(tg, "broadcast", self._broadcast)
+        await self._step(self.vehicle.arm(), cfg.safety.command_timeout_s)
+        await self._step(self.vehicle.takeoff(self.params.altitude_m), cfg.safety.command_timeout_s)
+        self.event(MissionEvent.READY)
+        self._spawn(tg, "planner", self._planner)
+        self._spawn(tg, "setpoints", self._setpoints)
+        if cfg.auto_start:
+            self.event(MissionEvent.START, "auto_start")
+        while True:
+            state = await self._wait_state(lambda s: s is not S.AT_START)
+            if state is not S.FLYING:
+                return
+            await self._begin_offboard()
+            state = await self._wait_state(lambda s: s is not S.FLYING)
+            self.streaming = False
+            self._offboard_on = False
+            if state is S.AT_START:  # STOP: hold here until START again
+                await self._step(self.vehicle.hold(), cfg.safety.command_timeout_s)
+                continue
+            return
+
+    async def _begin_offboard(self) -> None:
+        t = self._require_telem()
+        self.setpoint_ned = (t.position_ned[0], t.position_ned[1], -self.params.altitude_m)
+        self.setpoint_speed_mps = self.params.max_speed_mps
+        self.streaming = True
+        # PX4 accepts offboard only after setpoints have been streaming for a while.
+        await asyncio.sleep(self.cfg.offboard_warmup_s)
+        await self._step(self.vehicle.start_offboard(), self.cfg.safety.command_timeout_s)
+        self._offboard_on = True
+        # Telemetry may lag the mode switch by a report or two.
+        self._mode_grace_s = self.now() + 1.0
+        self.log.info("offboard", setpoint=list(self.setpoint_ned))
+
+    async def _land_and_finish(self) -> None:
+        S = MissionState
+        self.streaming = False
+        self._offboard_on = False
+        airborne = self.telem is not None and self.telem.in_air
+        if self.mission.state is S.ALARM:
+            action = "land"
+            if "link" in (self.mission.alarm_reason or ""):
+                action = self.cfg.safety.lost_link_action
+            if airborne:
+                try:
+                    if action == "hold":
+                        await asyncio.wait_for(self.vehicle.hold(), 5.0)
+                    else:
+                        await asyncio.wait_for(
+                            self.vehicle.land(), self.cfg.safety.command_timeout_s
+                        )
+                        self.event(MissionEvent.LANDED)
+                        self.log.info("landed")
+                except Exception as exc:
+                    self.log.error("error", task="alarm_landing", error=repr(exc))
+            with contextlib.suppress(Exception):
+                await asyncio.wait_for(self.vehicle.disarm(), 5.0)
+            self.log.sync()
+            return
+        if self.mission.state is S.AT_GOAL and not self.cfg.land_at_end:
+            await self.vehicle.hold()
+            return
+        if self.mission.state in (S.AT_GOAL, S.LANDING, S.AT_START, S.FLYING, S.PREPARING):
+            if self.mission.state is not S.AT_GOAL:
+                self.event(MissionEvent.LAND, "shutdown")
+            if airborne or self.mission.state is S.LANDING:
+                await asyncio.wait_for(self.vehicle.land(), self.cfg.safety.command_timeout_s)
+            with contextlib.suppress(VehicleError):
+                await self.vehicle.disarm()
+            self.event(MissionEvent.LANDED)
+
+    def _require_telem(self) -> Telemetry:
+        if self.telem is None:
+            raise VehicleError("no telemetry yet")
+        return self.telem
+
+    # -------------------------------------------------------------- coroutines
+    async def _telemetry(self) -> None:
+        period = 1.0 / self.cfg.logging.telemetry_hz
+        last_log = -math.inf
+        async for t in self.vehicle.telemetry():
+            self.telem = t
+            now = self.now()
+            if now - last_log >= period and self.log.sink is not None:
+                last_log = now
+                self.log.debug(
+                    "telemetry",
+                    ned=[round(x, 3) for x in t.position_ned],
+                    vel=[round(x, 3) for x in t.velocity_ned],
+                    hacc=round(t.gps_hacc_m, 2),
+                    armed=t.armed,
+                    in_air=t.in_air,
+                    battery=round(t.battery_pct, 1),
+                    mode=t.flight_mode,
+                    link=t.link_ok,
+                )
+        if self.mission.state in AIRBORNE_STATES:
+            raise VehicleError("telemetry stream ended")
+
+    async def _broadcast(self) -> None:
+        S = MissionState
+        while True:
+            t = self.telem
+            if t is not None and self.mission.state not in (S.DONE, S.IDLE):
+                frame = msg.encode(self._flocam(t), self.keyring)
+                try:
+                    await self.radio.send(frame)
+                except RadioError as exc:
+                    self.count("send_error")
+                    self.log.warning("radio_send_failed", error=str(exc))
+            await asyncio.sleep(self.params.comm_period_s)
+
+    def _next_id(self, kind: str) -> int:
+        if self._msg_id[kind] == 0:
+            # Start from the wall clock so a restarted agent's ids keep increasing.
+            self._msg_id[kind] = int(self.wall() * 10) & 0xFFFFFFFF
+        self._msg_id[kind] = (self._msg_id[kind] + 1) & 0xFFFFFFFF
+        return self._msg_id[kind]
+
+    def _flocam(self, t: Telemetry) -> msg.Flocam:
+        goal = self.mission.current_goal
+        glat, glon, _ = self.cfg.origin.to_geodetic(goal[0], goal[1], -self.params.altitude_m)
+        self._last_ts = msg.next_timestamp(self._last_ts, self.wall())
+        return msg.Flocam(
+            sender_id=self.cfg.uav_id,
+            message_id=self._next_id("flocam"),
+            timestamp_s=self._last_ts,
+            lat_deg=t.latitude_deg,
+            lon_deg=t.longitude_deg,
+            alt_amsl_m=t.altitude_amsl_m,
+            velocity_ned=t.velocity_ned,
+            accel_ned=t.accel_ned,
+            goal_lat_deg=glat,
+            goal_lon_deg=glon,
+            flock=self.cfg.flock,
+            gps_hacc_m=t.gps_hacc_m,
+            mission_state=int(self.mission.state),
+        )
+
+    async def _receive(self) -> None:
+        async for frame in self.radio.frames():
+            self._on_frame(frame)
+
+    def _on_frame(self, frame: bytes) -> None:
+        now = self.now()
+        try:
+            m = self.verifier.accept(frame, self.wall())
+        except Exception as exc:  # the verifier must not raise; never let it kill the loop
+            self.count("verifier_error")
+            self.log.error("error", task="receive", error=repr(exc))
+            return
+        if isinstance(m, msg.Rejected):
+            self.log.debug("frame_rejected", reason=m.reason)
+            return
+        if isinstance(m, msg.Flocam):
+            if m.sender_id == self.cfg.uav_id:
+                self.count("own_id")
+                return
+            st = neighbour_state_from_flocam(m, self.cfg.origin, now, self.wall())
+            if self.table.update(st, now):
+                self.count("flocam")
+        elif isinstance(m, msg.Service):
+            if m.target_id not in (0, self.cfg.uav_id):
+                return
+            self.count("service")
+            ev = {
+                msg.Command.START: MissionEvent.START,
+                msg.Command.STOP: MissionEvent.STOP,
+                msg.Command.LAND: MissionEvent.LAND,
+            }[m.command]
+            self.log.info("command", command=m.command.name, sender=m.sender_id)
+            self.event(ev, f"{m.command.name} from {m.sender_id}")
+
+    async def _expiry(self) -> None:
+        while True:
+            await asyncio.sleep(self.params.comm_period_s / 2)
+            gone = self.table.expire(self.now(), self.params.ttl_s)
+            if gone:
+                self.log.info("neighbours_expired", ids=gone)
+
+    async def _planner(self) -> None:
+        S = MissionState
+        while True:
+            await asyncio.sleep(self.params.planner_period_s)
+            if self.mission.state is not S.FLYING or self.telem is None:
+                continue
+            self._plan_once()
+
+    def _plan_once(self) -> None:
+        t = self._require_telem()
+        now = self.now()
+        own = OwnState(
+            id=self.cfg.uav_id,
+            position_ne=(t.position_ned[0], t.position_ned[1]),
+            velocity_ne=(t.velocity_ned[0], t.velocity_ned[1]),
+            flock=self.cfg.flock,
+        )
+        estimates = self.table.estimates(own, now, self.params.comm_period_s)
+        d = decide(own, self.mission.current_goal, estimates, self.params, now)
+        self.decision = d
+        if self.cfg.logging.log_decisions and self.log.sink is not None:
+            self.log.debug("decision", **d.to_log_dict())
+        if d.arrived:
+            # The next tick plans towards the next goal, if there is one.
+            self.event(MissionEvent.GOAL_REACHED, f"goal {self.mission.goal_index + 1}")
+            return
+        self.setpoint_ned = (d.waypoint_ne[0], d.waypoint_ne[1], -self.params.altitude_m)
+        self.setpoint_speed_mps = d.speed_mps
+
+    async def _setpoints(self) -> None:
+        period = 1.0 / self.cfg.setpoint_hz
+        while True:
+            if self.streaming and self.setpoint_ned is not None:
+                await self.vehicle.set_position_setpoint(self.setpoint_ned, self.setpoint_speed_mps)
+            await asyncio.sleep(period)
+
+    async def _supervisor(self) -> None:
+        S, lim = MissionState, self.cfg.safety
+        while True:
+            await asyncio.sleep(0.1)
+            state = self.mission.state
+            if state in (S.ALARM, S.DONE, S.IDLE):
+                continue
+            if not self.radio.healthy:
+                self.alarm("radio unhealthy")
+                continue
+            t = self.telem
+            if t is None:
+                continue
+            now = self.now()
+            if not t.link_ok:
+                self.alarm("vehicle link lost")
+            elif now - t.time_s > lim.telemetry_stale_s:
+                self.alarm(f"telemetry stale ({now - t.time_s:.2f} s)")
+            elif state in (S.FLYING, S.AT_START) and t.battery_pct < lim.battery_floor_pct:
+                self.alarm(f"battery {t.battery_pct:.0f}% below floor {lim.battery_floor_pct:.0f}%")
+            elif state is S.FLYING:
+                r = math.hypot(t.position_ned[0], t.position_ned[1])
+                alt = -t.position_ned[2]
+                if r > lim.geofence_radius_m:
+                    self.alarm(f"geofence: {r:.1f} m from origin > {lim.geofence_radius_m} m")
+                elif not (lim.min_altitude_m <= alt <= lim.max_altitude_m):
+                    self.alarm(f"geofence: altitude {alt:.1f} m outside band")
+                elif self._offboard_on and t.flight_mode != "OFFBOARD" and now > self._mode_grace_s:
+                    self.alarm(f"flight mode changed to {t.flight_mode} (pilot took over?)")

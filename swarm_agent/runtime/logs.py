@@ -1,0 +1,144 @@
+"""Agent logs: structlog JSON lines to a per-UAV file, readable console output.
+
+Each agent gets its own bound logger (no global structlog configuration), so many
+agents can share one process in the simulator. Every record carries the UAV id,
+the mission state and both times: ``t`` (the agent's monotonic/loop clock) and
+``ts`` (wall clock, injected).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from collections.abc import Callable, MutableMapping
+from pathlib import Path
+from typing import IO, Any
+
+import structlog
+
+
+class JsonlSink:
+    """Appends JSON lines to a file; flushes at most every ``flush_interval_s``
+    (by the injected clock) and on demand; ``sync()`` also fsyncs (ALARM, exit).
+
+    A SIGKILLed process loses nothing that was flushed: flushed data is in the
+    kernel's page cache, which survives the process.
+    """
+
+    def __init__(self, path: Path, clock: Callable[[], float], flush_interval_s: float = 1.0):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.path = path
+        self._fh: IO[str] | None = open(path, "a", encoding="utf-8")
+        self._clock = clock
+        self._interval = flush_interval_s
+        self._last_flush = clock()
+
+    def write(self, record: MutableMapping[str, Any]) -> None:
+        if self._fh is None:
+            return
+        self._fh.write(json.dumps(record, separators=(",", ":"), default=_json_default))
+        self._fh.write("\n")
+        now = self._clock()
+        if now - self._last_flush >= self._interval:
+            self._fh.flush()
+            self._last_flush = now
+
+    def flush(self) -> None:
+        if self._fh is not None:
+            self._fh.flush()
+
+    def sync(self) -> None:
+        if self._fh is not None:
+            self._fh.flush()
+            os.fsync(self._fh.fileno())
+
+    def close(self) -> None:
+        if self._fh is not None:
+            self.sync()
+            self._fh.close()
+            self._fh = None
+
+
+def _json_default(obj: Any) -> Any:
+    if hasattr(obj, "tolist"):
+        return obj.tolist()
+    if isinstance(obj, tuple | set | frozenset):
+        return list(obj)
+    if hasattr(obj, "name") and hasattr(obj, "value"):
+        return obj.name
+    return repr(obj)
+
+
+# Console shows only what a person watching needs; the file gets everything.
+CONSOLE_EVENTS = frozenset(
+    {"state", "alarm", "agent_start", "agent_stop", "command", "goal", "radio_stats", "error"}
+)
+
+
+class AgentLog:
+    """The logger of one agent: ``log.info(event, **fields)``."""
+
+    def __init__(
+        self,
+        uav_id: int,
+        state: Callable[[], str],
+        clock: Callable[[], float],
+        wall: Callable[[], float],
+        sink: JsonlSink | None,
+        console: bool = False,
+        console_stream: IO[str] | None = None,
+    ):
+        self.sink = sink
+        self._uav_id = uav_id
+        self._state = state
+        self._clock = clock
+        self._wall = wall
+        self._console = console
+        self._renderer = structlog.dev.ConsoleRenderer(colors=False)
+        self._console_stream = console_stream or sys.stderr
+
+    @property
+    def enabled(self) -> bool:
+        """False when records go nowhere (callers may skip building them)."""
+        return self.sink is not None or self._console
+
+    def _emit(self, level: str, event: str, fields: dict[str, Any]) -> None:
+        if self.sink is None and not (
+            self._console and (event in CONSOLE_EVENTS or level in ("warning", "error"))
+        ):
+            return
+        record: dict[str, Any] = {
+            "event": event,
+            "level": level,
+            "uav": self._uav_id,
+            "state": self._state(),
+            "t": round(self._clock(), 4),
+            "ts": round(self._wall(), 4),
+        }
+        record.update(fields)
+        if self.sink is not None:
+            self.sink.write(record)
+        if self._console and (event in CONSOLE_EVENTS or level in ("warning", "error")):
+            line = self._renderer(None, level, dict(record))
+            print(line, file=self._console_stream, flush=True)
+
+    def debug(self, event: str, **fields: Any) -> None:
+        self._emit("debug", event, fields)
+
+    def info(self, event: str, **fields: Any) -> None:
+        self._emit("info", event, fields)
+
+    def warning(self, event: str, **fields: Any) -> None:
+        self._emit("warning", event, fields)
+
+    def error(self, event: str, **fields: Any) -> None:
+        self._emit("error", event, fields)
+
+    def sync(self) -> None:
+        if self.sink is not None:
+            self.sink.sync()
+
+    def close(self) -> None:
+        if self.sink is not None:
+            self.sink.close()

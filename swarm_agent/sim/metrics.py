@@ -1,0 +1,365 @@
+"""Run metrics: ``metrics.json`` of SPEC §10 from a recorded trajectory.
+
+Definitions (SPEC §9, §10; all distances are 3-D Euclidean between true positions):
+
+- **Mission samples.** A UAV's sample counts only while it is in the mission: by
+  default while its state is one of ``MISSION_STATES`` (``FLYING``, ``AT_GOAL``) and
+  its position is finite — take-off, hovering at the start (``PREPARING``,
+  ``AT_START``), ``LANDING``, ``DONE`` and ``ALARM`` do not count (state names are
+  ``swarm_agent.core.mission.MissionState`` member names). A caller may pass its
+  own ``(T, N)`` boolean ``mask`` instead. A pair of UAVs is compared at an instant
+  only when both are in the mission then.
+- ``min_distance_m``: closest approach of any two UAVs; ``min_distance_other_m``
+  over pairs not in the same flock (flock 0 flies alone, so two UAVs of flock 0
+  are "other"); ``min_distance_flock_m`` over pairs inside a flock. ``None`` when no
+  such pair was ever compared.
+- ``safety_violations``: number of UAV *pairs* (not samples) that ever came closer
+  than their limit: for pairs of different flocks the larger of the two UAVs'
+  ``safety_distance_m``, for flock members the larger of their
+  ``min_flock_distance_m``. ``violations`` lists them.
+- Per UAV: ``min_distance_m`` (to the closest other UAV over its mission),
+  ``path_length_m`` (sum of the distances between consecutive mission samples),
+  ``reached_goal`` and ``mission_time_s`` from the runner's ``UavOutcome``
+  (``mission_time_s`` is ``None`` when the goal was not reached).
+- Flock offset: for every member and every mission sample at which at least one other
+  member is in the mission, ``offset = distance to the closest member −
+  d_desired`` (the member's ``desired_flock_distance_m``). A member's samples count
+  from the first sample at which that distance is below its ``max_flock_distance_m``
+  (the member has joined the flock) to the end of its mission. ``offset_mean_m`` is
+  the mean over all counted (member, sample) values of the flock, ``offset_std_m``
+  their population standard deviation; ``samples`` their number. ``None`` when no
+  sample counts (a flock of one, or members that never joined).
+
+Pairwise distances are vectorised over UAV pairs and chunks of time steps.
+May import numpy, ``swarm_agent.core.params``, ``swarm_agent.sim.trajectory`` and
+the standard library.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from collections.abc import Collection, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, TypeVar
+
+import numpy as np
+import numpy.typing as npt
+
+from swarm_agent.core.params import BehaviourParams
+from swarm_agent.sim.trajectory import Trajectory
+
+__all__ = [
+    "MISSION_STATES",
+    "UavOutcome",
+    "UavSpec",
+    "compute_metrics",
+    "mission_mask",
+    "nearest_distances",
+    "write_metrics",
+]
+
+#: States in which a UAV's samples count for distances (SPEC §7: the mission proper).
+MISSION_STATES: frozenset[str] = frozenset({"FLYING", "AT_GOAL"})
+#: Elements per vectorised chunk (time steps × pairs), bounding temporary memory.
+_CHUNK_ELEMENTS = 1_000_000
+#: Above this many UAVs, pairwise distances use one matrix product per instant.
+_MANY_UAVS = 48
+
+BoolArray = npt.NDArray[np.bool_]
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True, slots=True)
+class UavSpec:
+    """What the metrics need to know about one UAV of the scenario."""
+
+    id: int
+    flock: int = 0
+    """Flock group; 0 flies alone."""
+    safety_distance_m: float = 5.0
+    reaction_distance_m: float = 10.0
+    min_flock_distance_m: float = 2.0
+    desired_flock_distance_m: float = 7.0
+    max_flock_distance_m: float = 12.0
+
+    @classmethod
+    def from_params(cls, uav_id: int, flock: int, params: BehaviourParams) -> UavSpec:
+        """The spec of a UAV flying with ``params``."""
+        return cls(
+            id=uav_id,
+            flock=flock,
+            safety_distance_m=params.safety_distance_m,
+            reaction_distance_m=params.reaction_distance_m,
+            min_flock_distance_m=params.min_flock_distance_m,
+            desired_flock_distance_m=params.desired_flock_distance_m,
+            max_flock_distance_m=params.max_flock_distance_m,
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class UavOutcome:
+    """How one UAV's mission ended, as the runner saw it."""
+
+    id: int
+    reached_goal: bool
+    mission_time_s: float | None = None
+    """Time from START to reaching the last goal (SPEC §7); None if not reached."""
+
+
+def mission_mask(traj: Trajectory, states: Collection[str] = MISSION_STATES) -> BoolArray:
+    """(T, N) mask of the samples that count: state in ``states``, position finite."""
+    finite = np.isfinite(traj.north_m) & np.isfinite(traj.east_m) & np.isfinite(traj.down_m)
+    return traj.in_states(states) & finite
+
+
+def _check_mask(traj: Trajectory, mask: BoolArray | None) -> BoolArray:
+    if mask is None:
+        return mission_mask(traj)
+    mask = np.asarray(mask, dtype=bool)
+    if mask.shape != (traj.n_samples, traj.n_uavs):
+        raise ValueError(f"mask: expected shape {(traj.n_samples, traj.n_uavs)}, got {mask.shape}")
+    pos_ok = np.isfinite(traj.north_m) & np.isfinite(traj.east_m) & np.isfinite(traj.down_m)
+    return mask & pos_ok
+
+
+def _sq_dist_matrix(p: FloatArray, valid: BoolArray) -> FloatArray:
+    """(N, N) squared distances at one instant; inf on the diagonal and for invalid UAVs.
+
+    Uses ‖a‖² + ‖b‖² − 2a·b (one matrix product) on positions centred on their mean,
+    which keeps the round-off far below a millimetre for kilometre-sized scenes.
+    """
+    q = np.where(valid[:, None], p, 0.0)
+    if valid.any():
+        q = q - q[valid].mean(axis=0)
+    sq = np.einsum("ij,ij->i", q, q)
+    d2 = sq[:, None] + sq[None, :] - 2.0 * (q @ q.T)
+    np.maximum(d2, 0.0, out=d2)
+    ok = valid[:, None] & valid[None, :]
+    np.fill_diagonal(ok, False)
+    d2[~ok] = np.inf
+    return d2
+
+
+def nearest_distances(traj: Trajectory, mask: BoolArray | None = None) -> FloatArray:
+    """(T, N) distance of each UAV to its closest other UAV; NaN where not defined."""
+    mask = _check_mask(traj, mask)
+    pos = traj.positions()
+    t_len, n = traj.n_samples, traj.n_uavs
+    out = np.full((t_len, n), np.nan)
+    if n < 2:
+        return out
+    if n > _MANY_UAVS:
+        for t in range(t_len):
+            m = np.sqrt(_sq_dist_matrix(pos[t], mask[t]).min(axis=1))
+            out[t] = np.where(np.isfinite(m), m, np.nan)
+        return out
+    i, j = np.triu_indices(n, 1)
+    step = max(1, _CHUNK_ELEMENTS // len(i))
+    for a in range(0, t_len, step):
+        b = min(t_len, a + step)
+        d = _pair_distances(pos[a:b], mask[a:b], i, j)
+        best = np.full((b - a, n), np.inf)
+        # Few UAVs here, so a loop over the pairs is cheap and keeps memory flat.
+        for k in range(len(i)):
+            np.minimum(best[:, i[k]], d[:, k], out=best[:, i[k]])
+            np.minimum(best[:, j[k]], d[:, k], out=best[:, j[k]])
+        out[a:b] = np.where(np.isfinite(best), best, np.nan)
+    return out
+
+
+def _pair_distances(
+    pos: FloatArray, mask: BoolArray, i: npt.NDArray[np.intp], j: npt.NDArray[np.intp]
+) -> FloatArray:
+    """(T, P) distance of each pair (i[k], j[k]); inf where one of the two does not count."""
+    d = np.linalg.norm(pos[:, i] - pos[:, j], axis=-1)
+    ok = mask[:, i] & mask[:, j]
+    return np.where(ok, d, np.inf)
+
+
+def _pair_minima(
+    pos: FloatArray, mask: BoolArray, i: npt.NDArray[np.intp], j: npt.NDArray[np.intp]
+) -> FloatArray:
+    """Minimum over time of the distance of each pair (i[k], j[k]); inf if never compared.
+
+    ``i, j`` must be ``np.triu_indices(N, 1)``. Few UAVs: exact differences, vectorised
+    over pairs and time. Many UAVs: one matrix product per instant (see
+    ``_sq_dist_matrix``), since gathering N²/2 pair differences would dominate.
+    """
+    t_len, n = pos.shape[0], pos.shape[1]
+    if len(i) == 0:
+        return np.full(0, np.inf)
+    if n > _MANY_UAVS:
+        best2 = np.full((n, n), np.inf)
+        for t in range(t_len):
+            np.minimum(best2, _sq_dist_matrix(pos[t], mask[t]), out=best2)
+        result: FloatArray = np.sqrt(best2[i, j])
+        return result
+    best = np.full(len(i), np.inf)
+    step = max(1, _CHUNK_ELEMENTS // len(i))
+    for a in range(0, t_len, step):
+        b = min(t_len, a + step)
+        np.minimum(best, _pair_distances(pos[a:b], mask[a:b], i, j).min(axis=0), out=best)
+    return best
+
+
+def _path_lengths(pos: FloatArray, mask: BoolArray) -> FloatArray:
+    if pos.shape[0] < 2:
+        return np.zeros(pos.shape[1])
+    seg = np.linalg.norm(np.diff(np.where(mask[..., None], pos, 0.0), axis=0), axis=-1)
+    both = mask[1:] & mask[:-1]
+    return np.where(both, seg, 0.0).sum(axis=0)
+
+
+def _flock_offsets(
+    pos: FloatArray, mask: BoolArray, cols: Sequence[int], specs: Sequence[UavSpec]
+) -> FloatArray:
+    """The counted offsets (flattened) of one flock; see the module docstring."""
+    sub = pos[:, cols]
+    m_mask = mask[:, cols]
+    t_len, m = m_mask.shape
+    nearest = np.full((t_len, m), np.inf)
+    step = max(1, _CHUNK_ELEMENTS // max(1, m * m))
+    eye = np.eye(m, dtype=bool)
+    for a in range(0, t_len, step):
+        b = min(t_len, a + step)
+        p = np.where(m_mask[a:b, :, None], sub[a:b], 0.0)
+        d = np.linalg.norm(p[:, :, None, :] - p[:, None, :, :], axis=-1)
+        ok = m_mask[a:b, :, None] & m_mask[a:b, None, :] & ~eye
+        nearest[a:b] = np.where(ok, d, np.inf).min(axis=2)
+    d_max = np.array([s.max_flock_distance_m for s in specs])
+    d_des = np.array([s.desired_flock_distance_m for s in specs])
+    joined_now = nearest < d_max
+    joined = np.logical_or.accumulate(joined_now, axis=0)
+    counted = joined & np.isfinite(nearest) & m_mask
+    return (nearest - d_des)[counted]
+
+
+def _opt(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def compute_metrics(
+    traj: Trajectory,
+    uav_specs: Sequence[UavSpec],
+    outcomes: Sequence[UavOutcome],
+    *,
+    scenario: str,
+    seed: int,
+    mask: BoolArray | None = None,
+) -> dict[str, Any]:
+    """The ``metrics.json`` document of one run (SPEC §10; definitions in the module doc).
+
+    ``uav_specs`` and ``outcomes`` must cover exactly the trajectory's UAVs (any
+    order). ``mask`` replaces the default state-based mission mask.
+    """
+    ids = traj.uav_ids
+    spec_by_id = _by_id(uav_specs, "uav_specs")
+    outcome_by_id = _by_id(outcomes, "outcomes")
+    for name, table in (("uav_specs", spec_by_id), ("outcomes", outcome_by_id)):
+        if set(table) != set(ids):
+            raise ValueError(
+                f"{name}: ids {sorted(table)} do not match the trajectory's UAVs {sorted(ids)}"
+            )
+    specs = [spec_by_id[u] for u in ids]
+    mask = _check_mask(traj, mask)
+    pos = traj.positions()
+    n = len(ids)
+
+    i, j = np.triu_indices(n, 1)
+    flock = np.array([s.flock for s in specs], dtype=np.int64)
+    same_flock = (flock[i] == flock[j]) & (flock[i] != 0)
+    safety = np.array([s.safety_distance_m for s in specs])
+    min_flock = np.array([s.min_flock_distance_m for s in specs])
+    limit = np.where(
+        same_flock, np.maximum(min_flock[i], min_flock[j]), np.maximum(safety[i], safety[j])
+    )
+    pair_min = _pair_minima(pos, mask, i, j)
+
+    uav_min = np.full(n, np.inf)
+    np.minimum.at(uav_min, i, pair_min)
+    np.minimum.at(uav_min, j, pair_min)
+    lengths = _path_lengths(pos, mask)
+
+    violating = np.flatnonzero(pair_min < limit)
+    violations = [
+        {
+            "uavs": [ids[i[k]], ids[j[k]]],
+            "kind": "flock" if same_flock[k] else "safety",
+            "min_distance_m": float(pair_min[k]),
+            "limit_m": float(limit[k]),
+        }
+        for k in violating
+    ]
+
+    uavs = []
+    for col, u in enumerate(ids):
+        out = outcome_by_id[u]
+        reached = bool(out.reached_goal)
+        t = out.mission_time_s
+        uavs.append(
+            {
+                "id": u,
+                "reached_goal": reached,
+                "mission_time_s": float(t) if reached and t is not None else None,
+                "min_distance_m": _opt(uav_min[col]),
+                "path_length_m": float(lengths[col]),
+            }
+        )
+
+    flocks = []
+    for f in sorted({int(x) for x in flock if x != 0}):
+        cols = [int(c) for c in np.flatnonzero(flock == f)]
+        offsets = _flock_offsets(pos, mask, cols, [specs[c] for c in cols])
+        flocks.append(
+            {
+                "flock": f,
+                "members": [ids[c] for c in cols],
+                "offset_mean_m": float(offsets.mean()) if offsets.size else None,
+                "offset_std_m": float(offsets.std()) if offsets.size else None,
+                "samples": int(offsets.size),
+            }
+        )
+
+    return {
+        "scenario": scenario,
+        "seed": int(seed),
+        "all_reached": all(u["reached_goal"] for u in uavs),
+        "min_distance_m": _opt(pair_min.min()) if pair_min.size else None,
+        "min_distance_other_m": _opt(pair_min[~same_flock].min()) if np.any(~same_flock) else None,
+        "min_distance_flock_m": _opt(pair_min[same_flock].min()) if np.any(same_flock) else None,
+        "safety_violations": len(violations),
+        "violations": violations,
+        "uavs": uavs,
+        "flocks": flocks,
+    }
+
+
+_Item = TypeVar("_Item", UavSpec, UavOutcome)
+
+
+def _by_id(items: Sequence[_Item], name: str) -> dict[int, _Item]:
+    out: dict[int, _Item] = {}
+    for item in items:
+        if item.id in out:
+            raise ValueError(f"{name}: duplicate UAV id {item.id}")
+        out[item.id] = item
+    return out
+
+
+def write_metrics(path: str | Path, metrics: Mapping[str, Any]) -> Path:
+    """Write ``metrics.json`` atomically (temp file in the same dir + ``os.replace``)."""
+    path = Path(path)
+    text = json.dumps(metrics, indent=2, allow_nan=False) + "\n"
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path

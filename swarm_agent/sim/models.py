@@ -1,0 +1,790 @@
+"""Pure world models of the built-in simulator (SPEC §8): vehicles, GPS, radio loss.
+
+Every model is a plain object stepped by an explicit ``dt``; none reads a clock,
+sleeps or does I/O, and all randomness comes from a ``numpy.random.Generator``
+passed in, so a seed fixes a run. State is held in numpy arrays, one row per
+vehicle, so a step costs the same few array operations for 4 or 1000 vehicles.
+May import numpy and ``swarm_agent.core``; nothing else of the package.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+import numpy.typing as npt
+
+FloatArray = npt.NDArray[np.float64]
+BoolArray = npt.NDArray[np.bool_]
+
+
+class Mode(IntEnum):
+    """Flight mode of one simulated vehicle."""
+
+    GROUND = 0
+    """On the ground (armed or not); motors idle, no motion."""
+    TAKEOFF = 1
+    """Spooling up, then climbing to the take-off altitude; becomes HOLD there."""
+    POSITION = 2
+    """Offboard: flying to the streamed position setpoint at its speed limit."""
+    HOLD = 3
+    """Braking to a stop, then holding that position."""
+    LAND = 4
+    """Descending where it is; becomes GROUND once the touch-down is detected."""
+
+
+# Plain ints for the hot path (IntEnum attribute access is slow).
+_GROUND, _TAKEOFF, _POSITION, _HOLD, _LAND = (int(m) for m in Mode)
+
+
+class CommandRejected(Exception):
+    """A vehicle model refused a command (the reason is the message)."""
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleLimits:
+    """Physical limits and autopilot tuning of one simulated multicopter (SPEC §8)."""
+
+    max_accel_mps2: float = 2.29
+    """Horizontal acceleration limit (measured 2.29 with the controller set to 2)."""
+    jerk_mps3: float = 2.09
+    """Horizontal jerk limit (measured 2.09 on UAVs 1–2)."""
+    peak_speed_mps: float = 3.5
+    """Ceiling on any speed setpoint (measured peak velocities 3.3–4.1 m/s)."""
+    climb_mps: float = 1.5
+    """Vertical speed limit upwards in position control."""
+    descent_mps: float = 1.0
+    """Vertical speed limit downwards in position control."""
+    vertical_accel_mps2: float = 3.0
+    """Vertical acceleration limit."""
+    takeoff_speed_mps: float = 1.5
+    """Climb rate during take-off (PX4 MPC_TKO_SPEED)."""
+    land_speed_mps: float = 1.0
+    """Descent rate during landing."""
+    spool_up_s: float = 1.0
+    """Time on the ground after a take-off command before the vehicle lifts."""
+    land_detect_s: float = 1.0
+    """Time on the ground after touch-down before the landing is declared."""
+
+    def __post_init__(self) -> None:
+        for name in self.__slots__:
+            value = getattr(self, name)
+            if not math.isfinite(value) or value <= 0:
+                raise ValueError(f"VehicleLimits.{name}: must be a finite number > 0, got {value}")
+
+
+def stopping_distance(speed: FloatArray, accel: FloatArray, jerk: FloatArray) -> FloatArray:
+    """Distance to stop from steady ``speed`` with a full S-curve (jerk up, hold, jerk down).
+
+    Starting and ending with zero acceleration, so the vehicle really stands still at
+    the end: ``v·(v/a + a/j)/2`` when ``v ≥ a²/j``, else ``v·sqrt(v/j)``.
+    """
+    v = np.maximum(speed, 0.0)
+    full = v * (v / accel + accel / jerk) / 2.0
+    short = v * np.sqrt(v / jerk)
+    return np.asarray(np.where(v >= accel * accel / jerk, full, short), dtype=np.float64)
+
+
+def braking_speed(
+    dist: FloatArray, accel: FloatArray, jerk: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """The fastest speed at ``dist`` from a stop that a vehicle braking at ``accel`` can have.
+
+    This is the phase portrait of the end of a jerk-limited stop: deceleration
+    ``accel`` held, then released to zero at ``jerk`` so that speed and acceleration
+    reach zero together. Over the release (the last ``d_r = a³/(6j²)`` metres),
+    ``v = j·τ²/2`` with ``τ = cbrt(6·d/j)`` the time to go; before it,
+    ``v = sqrt(v_r² + 2·a·(d − d_r))`` with ``v_r = a²/(2j)``.
+
+    Returns ``(v, dv/dd)``; the slope feeds the acceleration feed-forward that keeps
+    a braking vehicle on the curve instead of lagging behind it.
+    """
+    d = np.maximum(dist, 1e-12)
+    v_r = accel * accel / (2.0 * jerk)
+    d_r = v_r * accel / (3.0 * jerk)
+    release = d <= d_r
+    v_held = np.sqrt(v_r * v_r + 2.0 * accel * np.maximum(d - d_r, 0.0))
+    slope_held = accel / np.maximum(v_held, 1e-12)
+    if not release.any():
+        return v_held, slope_held
+    tau = np.cbrt(6.0 * d / jerk)
+    v = np.where(release, 0.5 * jerk * tau * tau, v_held)
+    slope = np.where(release, 2.0 / tau, slope_held)
+    return np.asarray(v), np.asarray(slope)
+
+
+def stopping_distance_from(
+    speed: FloatArray, accel_along: FloatArray, accel: FloatArray, jerk: FloatArray
+) -> FloatArray:
+    """Distance to stop from ``speed`` when already accelerating at ``accel_along``.
+
+    The time-optimal jerk-limited stop: deceleration ramps from its current value
+    ``b = −accel_along`` to a peak ``p ≤ accel`` at ``jerk`` (``t1 = (p − b)/j``), is
+    held, and is released to zero at ``jerk`` just as the speed reaches zero. The
+    speed lost is ``(p² − b²)/(2j) + p·t_hold + p²/(2j)``; the distance is
+    ``s·t1 − b·t1²/2 − j·t1³/6`` (ramp) ``+ (s1² − s2²)/(2p)`` (hold, from
+    ``s1 = s − (p² − b²)/(2j)`` down to ``s2 = p²/(2j)``) ``+ p³/(6j²)`` (release).
+    A vehicle already braking harder than needed counts as releasing at once.
+    Zero for vehicles not approaching (``speed ≤ 0``).
+    """
+    s = np.maximum(speed, 0.0)
+    b = np.minimum(-accel_along, accel)
+    b2 = b * b
+    inv_2j = 0.5 / jerk
+    p_short = np.sqrt(np.maximum(jerk * s + 0.5 * b2, 0.0))
+    p = np.maximum(np.where(s >= (2.0 * accel * accel - b2) * inv_2j, accel, p_short), b)
+    p = np.maximum(p, 1e-9)
+    p2 = p * p
+    t1 = (p - b) / jerk
+    s1 = s - (p2 - b2) * inv_2j
+    s2 = p2 * inv_2j
+    d = t1 * (s - t1 * (0.5 * b + jerk * t1 / 6.0)) + (s1 * s1 - s2 * s2) / (2.0 * p)
+    d += p2 * p * inv_2j * inv_2j * (2.0 / 3.0)
+    return np.asarray(np.where(speed > 0.0, np.maximum(d, 0.0), 0.0))
+
+
+def _limit_norm(vec: FloatArray, limit: FloatArray) -> FloatArray:
+    """Scale the rows of ``vec`` down so that none is longer than ``limit``."""
+    norm = np.sqrt(np.einsum("ij,ij->i", vec, vec))
+    scale = np.minimum(1.0, limit / np.maximum(norm, 1e-12))
+    return vec * scale[:, None]
+
+
+class VehicleArrayModel:
+    """N multicopters under a position controller, stepped together.
+
+    Horizontal control, per vehicle, along the line to its setpoint (distance ``d``,
+    closing speed ``s``, acceleration along the line ``a_s``):
+
+    - ``braking_speed(d)`` is the fastest a vehicle braking at full deceleration
+      may be at ``d`` and still release the deceleration at the jerk limit exactly
+      as it stops; the last millimetres are a linear ``k_p·d`` law so holding does
+      not chatter.
+    - While the vehicle could still stop in time from ``(s, a_s)``
+      (``stopping_distance_from`` ≤ ``d``) it flies at the speed limit. Once it can
+      no longer, it ramps the deceleration up and then follows the braking curve,
+      with the curve's slope as acceleration feed-forward. Deciding on the current
+      acceleration is what lets a vehicle chasing a carrot just beyond its braking
+      distance keep its speed while a fixed setpoint is still met without overshoot.
+    - Velocity errors give ``unit(e_v)·min(sqrt(2·j·|e_v|), k_v·|e_v|)``: the
+      acceleration runs out at the jerk limit just as the velocity arrives.
+    - The command is limited to ``max_accel`` in magnitude and the real acceleration
+      moves towards it by at most ``jerk·dt`` per step.
+
+    The braking maths plans with ``JERK_MARGIN``/``STOP_JERK_MARGIN`` of the jerk
+    limit; the rest absorbs the lag of a discrete step. The result: trapezoid-like
+    legs with S-shaped corners (mission time within a few % of ``d/v + v/a`` to the
+    1 m goal tolerance), no overshoot at a fixed setpoint.
+
+    Controllers act on the *estimated* position (truth plus the GPS error the world
+    passes to ``step``), as a real autopilot flies on its EKF estimate: a vehicle
+    with a 1 m GPS error really ends up 1 m away from its setpoint.
+
+    Wind is a disturbance acceleration ``drag_per_s·(wind + gust)`` (the drag of the
+    vehicle's own motion is assumed compensated by the autopilot); gusts are a
+    first-order Gauss-Markov velocity per vehicle. The autopilot cancels the
+    disturbance with an observer of time constant ``observer_tau_s``, so a constant
+    wind causes only a transient offset.
+
+    Vertical control is simpler: ``v_z = clip(k_z·error, climb, descent)`` tracked
+    with an acceleration limit. Ground is at each vehicle's starting ``down``.
+
+    Commands take a vehicle index and raise ``CommandRejected`` when the vehicle
+    would refuse them; ``step(dt)`` advances all vehicles.
+    """
+
+    K_P = 16.0
+    """Position gain of the last millimetres of an approach, 1/s."""
+    K_V = 4.0
+    """Velocity gain for small velocity errors, 1/s."""
+    JERK_MARGIN = 0.9
+    """Fraction of the jerk limit the braking curve plans with."""
+    STOP_JERK_MARGIN = 0.9
+    """Fraction of the jerk limit the when-to-brake decision plans with."""
+    K_Z = 1.0
+    """Vertical position gain, 1/s."""
+    K_VZ = 5.0
+    """Vertical velocity gain, 1/s."""
+    TAKEOFF_REACHED_M = 0.2
+    """Take-off ends (mode HOLD) within this of the altitude, slower than 0.2 m/s."""
+
+    def __init__(
+        self,
+        positions_ned: npt.ArrayLike,
+        limits: VehicleLimits | Sequence[VehicleLimits] = VehicleLimits(),
+        *,
+        rng: np.random.Generator,
+        wind_ne_mps: tuple[float, float] = (0.0, 0.0),
+        gust_std_mps: float = 0.0,
+        gust_tau_s: float = 2.0,
+        drag_per_s: float = 0.3,
+        observer_tau_s: float = 1.0,
+        offboard_timeout_s: float = 1.0,
+    ) -> None:
+        pos = np.array(positions_ned, dtype=np.float64)
+        if pos.ndim != 2 or pos.shape[1] != 3 or pos.shape[0] == 0:
+            raise ValueError(f"positions_ned: expected an (N, 3) array, N ≥ 1, got {pos.shape}")
+        if not np.all(np.isfinite(pos)):
+            raise ValueError("positions_ned: must be finite")
+        n = pos.shape[0]
+        if isinstance(limits, VehicleLimits):
+            limits = [limits] * n
+        if len(limits) != n:
+            raise ValueError(f"limits: expected {n} VehicleLimits, got {len(limits)}")
+        for name, value in (
+            ("gust_std_mps", gust_std_mps),
+            ("drag_per_s", drag_per_s),
+        ):
+            if not math.isfinite(value) or value < 0:
+                raise ValueError(f"{name}: must be finite and >= 0, got {value}")
+        for name, value in (
+            ("gust_tau_s", gust_tau_s),
+            ("observer_tau_s", observer_tau_s),
+            ("offboard_timeout_s", offboard_timeout_s),
+        ):
+            if not math.isfinite(value) or value <= 0:
+                raise ValueError(f"{name}: must be finite and > 0, got {value}")
+        self.n = n
+        self.rng = rng
+
+        def col(name: str) -> FloatArray:
+            return np.array([getattr(lim, name) for lim in limits], dtype=np.float64)
+
+        self.a_max = col("max_accel_mps2")
+        self.jerk = col("jerk_mps3")
+        self.peak_speed = col("peak_speed_mps")
+        self.climb = col("climb_mps")
+        self.descent = col("descent_mps")
+        self.a_z_max = col("vertical_accel_mps2")
+        self.takeoff_speed = col("takeoff_speed_mps")
+        self.land_speed = col("land_speed_mps")
+        self.spool_up_s = col("spool_up_s")
+        self.land_detect_s = col("land_detect_s")
+        self.j_plan = self.jerk * self.JERK_MARGIN
+        self.j_stop = self.jerk * self.STOP_JERK_MARGIN
+
+        self.wind = np.array(wind_ne_mps, dtype=np.float64)
+        self.gust_std = gust_std_mps
+        self.gust_tau = gust_tau_s
+        self.drag = drag_per_s
+        self.observer_tau = observer_tau_s
+        self.offboard_timeout = offboard_timeout_s
+
+        self.pos = pos
+        self.vel = np.zeros((n, 3))
+        self.acc = np.zeros((n, 3))
+        self.ground_d = pos[:, 2].copy()
+        self.mode = np.full(n, _GROUND, dtype=np.int8)
+        self.armed = np.zeros(n, dtype=np.bool_)
+        self.cmd_setpoint = pos.copy()
+        """Last offboard setpoint (flown in POSITION)."""
+        self.cmd_speed = np.full(n, 1.0)
+        self.setpoint_age = np.full(n, np.inf)
+        """Seconds since the last offboard setpoint."""
+        self.hold_point = pos.copy()
+        """Target of TAKEOFF, HOLD and LAND (horizontal, and vertical for the first two)."""
+        self.mode_timer = np.zeros(n)
+        """Spool-up time in TAKEOFF; time on the ground in LAND."""
+        self.est_offset = np.zeros((n, 3))
+        """Estimate minus truth, as of the last step (the GPS error)."""
+        self.gust = np.zeros((n, 2))
+        self.dist_est = np.zeros((n, 2))
+        self.time_s = 0.0
+
+    # -- commands (index i) --------------------------------------------------------
+    def _check(self, i: int) -> None:
+        if not 0 <= i < self.n:
+            raise IndexError(f"vehicle index {i} out of range 0..{self.n - 1}")
+
+    def arm(self, i: int) -> None:
+        self._check(i)
+        self.armed[i] = True
+
+    def disarm(self, i: int) -> None:
+        self._check(i)
+        if self.mode[i] != _GROUND:
+            raise CommandRejected(
+                f"vehicle {i}: refusing to disarm in flight ({self.mode_name(i)})"
+            )
+        self.armed[i] = False
+
+    def takeoff(self, i: int, altitude_m: float) -> None:
+        """Climb to ``altitude_m`` above the origin (down = −altitude), then HOLD."""
+        self._check(i)
+        if not math.isfinite(altitude_m) or altitude_m <= 0:
+            raise CommandRejected(f"takeoff altitude must be > 0 m, got {altitude_m}")
+        if not self.armed[i]:
+            raise CommandRejected(f"vehicle {i}: takeoff refused, not armed")
+        if -altitude_m >= self.ground_d[i]:
+            raise CommandRejected(
+                f"vehicle {i}: takeoff altitude {altitude_m} m is not above the ground "
+                f"({-self.ground_d[i]:.2f} m)"
+            )
+        est = self.pos[i] + self.est_offset[i]
+        self.hold_point[i] = (est[0], est[1], -altitude_m)
+        if self.mode[i] == _GROUND:
+            self.mode_timer[i] = 0.0
+        else:
+            self.mode_timer[i] = self.spool_up_s[i]
+        self.mode[i] = _TAKEOFF
+
+    def set_setpoint(self, i: int, position_ned: Sequence[float], speed_mps: float) -> None:
+        """Store the offboard setpoint; flown only in POSITION mode."""
+        self._check(i)
+        p = np.asarray(position_ned, dtype=np.float64)
+        if p.shape != (3,) or not np.all(np.isfinite(p)):
+            raise CommandRejected(f"setpoint must be 3 finite numbers (NED), got {position_ned!r}")
+        if not math.isfinite(speed_mps) or speed_mps <= 0:
+            raise CommandRejected(f"setpoint speed must be > 0 m/s, got {speed_mps}")
+        self.cmd_setpoint[i] = p
+        self.cmd_speed[i] = speed_mps
+        self.setpoint_age[i] = 0.0
+
+    def start_offboard(self, i: int) -> None:
+        self._check(i)
+        if not self.armed[i]:
+            raise CommandRejected(f"vehicle {i}: offboard refused, not armed")
+        if self.setpoint_age[i] > self.offboard_timeout:
+            raise CommandRejected(f"vehicle {i}: offboard refused, no setpoint streamed")
+        self.mode[i] = _POSITION
+
+    def hold(self, i: int) -> None:
+        """Brake to a stop and hold there (on the ground: stay there)."""
+        self._check(i)
+        if self.mode[i] == _GROUND:
+            return
+        mask = np.zeros(self.n, dtype=np.bool_)
+        mask[i] = True
+        self._enter_hold(mask)
+
+    def land(self, i: int) -> None:
+        self._check(i)
+        if self.mode[i] in (_GROUND, _LAND):
+            return
+        est = self.pos[i] + self.est_offset[i]
+        stop = self._stop_point(np.array([i]))[0]
+        self.hold_point[i] = (stop[0], stop[1], est[2])
+        self.mode_timer[i] = 0.0
+        self.mode[i] = _LAND
+
+    def mode_name(self, i: int) -> str:
+        return Mode(int(self.mode[i])).name
+
+    def in_air(self) -> BoolArray:
+        """Vehicles more than 5 cm above their ground."""
+        return np.asarray(self.ground_d - self.pos[:, 2] > 0.05)
+
+    # -- stepping --------------------------------------------------------------------
+    def _stop_point(self, idx: npt.NDArray[np.intp]) -> FloatArray:
+        """Estimated horizontal position where vehicles ``idx`` come to rest if braking now."""
+        v = self.vel[idx, :2]
+        speed = np.sqrt(np.einsum("ij,ij->i", v, v))
+        direction = v / np.maximum(speed, 1e-9)[:, None]
+        a_along = np.einsum("ij,ij->i", self.acc[idx, :2] + self.dist_est[idx], direction)
+        d = stopping_distance_from(speed, a_along, self.a_max[idx], self.j_stop[idx])
+        return np.asarray(self.pos[idx, :2] + self.est_offset[idx, :2] + direction * d[:, None])
+
+    def _enter_hold(self, mask: BoolArray) -> None:
+        idx = np.flatnonzero(mask)
+        if idx.size == 0:
+            return
+        self.hold_point[idx, :2] = self._stop_point(idx)
+        # Keep the altitude target of a take-off; otherwise hold the current altitude.
+        from_takeoff = self.mode[idx] == _TAKEOFF
+        est_d = self.pos[idx, 2] + self.est_offset[idx, 2]
+        self.hold_point[idx, 2] = np.where(from_takeoff, self.hold_point[idx, 2], est_d)
+        self.mode[idx] = _HOLD
+
+    def step(self, dt: float, est_offset_ned: FloatArray | None = None) -> None:
+        """Advance every vehicle by ``dt`` seconds.
+
+        ``est_offset_ned`` (N, 3) is what each autopilot's position estimate is off
+        by (GPS error); the controllers fly on ``pos + est_offset``.
+        """
+        if not dt > 0:
+            raise ValueError(f"dt must be > 0, got {dt}")
+        if est_offset_ned is not None:
+            self.est_offset = est_offset_ned
+        self.time_s += dt
+        self.setpoint_age += dt
+        mode = self.mode
+
+        # Offboard failsafe: no setpoint for too long -> HOLD (PX4 COM_OF_LOSS_T).
+        counts = np.bincount(mode, minlength=5)
+        position = mode == _POSITION
+        if counts[_POSITION]:
+            lost = position & (self.setpoint_age > self.offboard_timeout)
+            if lost.any():
+                self._enter_hold(lost)
+                position = mode == _POSITION
+                counts = np.bincount(mode, minlength=5)
+        takeoff = mode == _TAKEOFF
+        if counts[_TAKEOFF]:
+            self.mode_timer[takeoff] += dt
+            airborne = (mode != _GROUND) & ~(takeoff & (self.mode_timer < self.spool_up_s))
+            if not airborne.any():
+                return
+        elif counts[_GROUND] == self.n:
+            return
+        else:
+            airborne = mode != _GROUND
+        self._fly(dt, position, takeoff, airborne, counts)
+
+    def _fly(
+        self,
+        dt: float,
+        position: BoolArray,
+        takeoff: BoolArray,
+        airborne: BoolArray,
+        counts: npt.NDArray[np.intp],
+    ) -> None:
+        # Every row is computed (cheaper than gathering), rows on the ground are
+        # zeroed at the end.
+        mode = self.mode
+        pos, vel, acc = self.pos, self.vel, self.acc
+        est = pos + self.est_offset
+        target = np.where(position[:, None], self.cmd_setpoint, self.hold_point)
+        speed_lim = np.where(position, np.minimum(self.cmd_speed, self.peak_speed), 2.0)
+
+        # -- horizontal -------------------------------------------------------------
+        ex = target[:, 0] - est[:, 0]
+        ey = target[:, 1] - est[:, 1]
+        dist = np.hypot(ex, ey)
+        inv = 1.0 / np.maximum(dist, 1e-9)
+        ux = ex * inv
+        uy = ey * inv
+        vx = vel[:, 0]
+        vy = vel[:, 1]
+        s_close = vx * ux + vy * uy
+        # The net acceleration: the part spent against the wind does not move it.
+        a_close = (acc[:, 0] + self.dist_est[:, 0]) * ux + (acc[:, 1] + self.dist_est[:, 1]) * uy
+        v_curve, slope = braking_speed(dist, self.a_max, self.j_plan)
+        linear = self.K_P * dist < v_curve
+        v_curve = np.where(linear, self.K_P * dist, v_curve)
+        slope = np.where(linear, self.K_P, slope)
+        # Must it start braking now to stop at the setpoint, given where its
+        # acceleration already is? Then ramp the deceleration up (the jerk limiter
+        # does the ramp) until the vehicle meets the braking curve, and follow it.
+        d_stop = stopping_distance_from(s_close, a_close, self.a_max, self.j_stop)
+        ramping = (d_stop >= dist) & (s_close > 0.0) & (s_close < v_curve)
+        on_curve = v_curve < speed_lim
+        v_des = np.where(ramping, s_close, np.minimum(v_curve, speed_lim))
+        # d(v_des)/dt along the curve: the speed it asks for falls as the distance does.
+        ff = np.where(
+            ramping, -self.a_max, np.where(on_curve, -slope * np.maximum(s_close, 0.0), 0.0)
+        )
+        evx = ux * v_des - vx
+        evy = uy * v_des - vy
+        ev = np.hypot(evx, evy)
+        # sqrt(2·j·|e|)/|e| without dividing by zero.
+        gain = np.minimum(np.sqrt(2.0 * self.j_plan / np.maximum(ev, 1e-12)), self.K_V)
+        cx = ux * ff + evx * gain - self.dist_est[:, 0]
+        cy = uy * ff + evy * gain - self.dist_est[:, 1]
+        scale = np.minimum(1.0, self.a_max / np.maximum(np.hypot(cx, cy), 1e-12))
+        dax = cx * scale - acc[:, 0]
+        day = cy * scale - acc[:, 1]
+        jdt = self.jerk * dt
+        scale = np.minimum(1.0, jdt / np.maximum(np.hypot(dax, day), 1e-12))
+        ax = acc[:, 0] + dax * scale
+        ay = acc[:, 1] + day * scale
+
+        # -- disturbance ------------------------------------------------------------
+        dist_acc: FloatArray | None = None
+        if self.gust_std > 0 or self.wind.any():
+            if self.gust_std > 0:
+                phi = math.exp(-dt / self.gust_tau)
+                noise = self.rng.standard_normal((self.n, 2))
+                self.gust = self.gust * phi + noise * (self.gust_std * math.sqrt(1.0 - phi * phi))
+            dist_acc = np.where(airborne[:, None], self.drag * (self.wind + self.gust), 0.0)
+            self.dist_est += (dist_acc - self.dist_est) * min(1.0, dt / self.observer_tau)
+
+        # -- vertical ---------------------------------------------------------------
+        land = mode == _LAND
+        up_lim = (
+            np.where(takeoff, self.takeoff_speed, self.climb) if counts[_TAKEOFF] else self.climb
+        )
+        vz_des = np.minimum(
+            np.maximum(self.K_Z * (target[:, 2] - est[:, 2]), -up_lim), self.descent
+        )
+        if counts[_LAND]:
+            vz_des = np.where(land, self.land_speed, vz_des)
+        az = np.minimum(np.maximum(self.K_VZ * (vz_des - vel[:, 2]), -self.a_z_max), self.a_z_max)
+
+        # -- integrate --------------------------------------------------------------
+        new_acc = np.empty_like(acc)
+        new_acc[:, 0] = ax
+        new_acc[:, 1] = ay
+        new_acc[:, 2] = az
+        grounded = ~airborne
+        new_acc[grounded] = 0.0
+        if dist_acc is None:
+            new_vel = vel + new_acc * dt
+        else:
+            new_vel = vel + new_acc * dt
+            new_vel[:, :2] += dist_acc * dt
+        new_vel[grounded] = 0.0
+        new_pos = pos + new_vel * dt
+        self.acc = new_acc
+        self.vel = new_vel
+        self.pos = new_pos
+
+        # Ground contact: nothing sinks below its ground.
+        below = new_pos[:, 2] >= self.ground_d
+        if below.any():
+            new_pos[below, 2] = self.ground_d[below]
+            new_vel[below, 2] = np.minimum(new_vel[below, 2], 0.0)
+            new_acc[below, 2] = np.minimum(new_acc[below, 2], 0.0)
+        if counts[_LAND]:
+            touching = land & below
+            self.mode_timer[land & ~below] = 0.0
+            self.mode_timer[touching] += dt
+            landed = touching & (self.mode_timer >= self.land_detect_s)
+            if landed.any():
+                mode[landed] = _GROUND
+                new_vel[landed] = 0.0
+                new_acc[landed] = 0.0
+                self.dist_est[landed] = 0.0
+                self.hold_point[landed] = new_pos[landed]
+
+        # Take-off ends at the altitude, hovering.
+        if counts[_TAKEOFF]:
+            est_d = new_pos[:, 2] + self.est_offset[:, 2]
+            speed = np.sqrt(np.einsum("ij,ij->i", new_vel, new_vel))
+            reached = (
+                takeoff
+                & airborne
+                & (np.abs(est_d - self.hold_point[:, 2]) < self.TAKEOFF_REACHED_M)
+                & (speed < 0.2)
+            )
+            if reached.any():
+                mode[reached] = _HOLD
+
+
+@dataclass(frozen=True, slots=True)
+class GpsParams:
+    """Receiver behaviour of SPEC §8 (measured on the dissertation's UAVs)."""
+
+    interval_mean_s: float = 0.28859
+    interval_std_s: float = 0.03575
+    interval_min_s: float = 0.2
+    interval_max_s: float = 0.5
+    error_tau_s: float = 45.0
+    """Correlation time of the position error (first-order Gauss-Markov)."""
+    velocity_sigma_mps: float = 0.21
+    """1σ per axis of the velocity error (2σ ±0.42 m/s), white."""
+    vertical_ratio: float = 0.5
+    """Vertical error 1σ as a fraction of the horizontal accuracy."""
+    ekf_tau_s: float = 3.0
+    """Lag with which the autopilot's estimate follows the receiver's error."""
+
+
+class GpsArrayModel:
+    """What the N GPS receivers report, given the true states.
+
+    Each receiver produces fixes at its own irregular interval, drawn from
+    N(mean, std) clipped to [min, max], with an independent phase. The horizontal
+    position error is a first-order Gauss-Markov process per axis (correlation time
+    ``error_tau_s``) whose stationary 1σ per axis is ``hacc/√2``, so the horizontal
+    RMS error (DRMS) equals the reported ``hacc`` (``gps_hacc_m``; DRMS 1.1 m gives
+    the 2.2 m "2σ" of SPEC §8). Velocity errors are white, 1σ 0.21 m/s per axis.
+
+    Between fixes a receiver reports its last fix dead-reckoned with the fix's
+    velocity: ``fix + velocity × age`` (``reported``). ``err`` is the receiver's
+    current position error; ``offset`` is the error of the autopilot's own estimate,
+    the one it flies on: ``err`` low-passed with ``ekf_tau_s`` (an EKF fusing GPS
+    with the IMU moves smoothly, not in steps at every fix).
+
+    Mode ``"ideal"``: no error, and every ``step`` is a fix.
+    """
+
+    def __init__(
+        self,
+        n: int,
+        *,
+        rng: np.random.Generator,
+        hacc_m: float | Sequence[float] = 1.0,
+        mode: str = "measured",
+        params: GpsParams = GpsParams(),
+    ) -> None:
+        if mode not in ("ideal", "measured"):
+            raise ValueError(f"gps: expected 'ideal' or 'measured', got {mode!r}")
+        if n <= 0:
+            raise ValueError(f"n: must be >= 1, got {n}")
+        hacc = np.broadcast_to(np.asarray(hacc_m, dtype=np.float64), (n,)).copy()
+        if not np.all(np.isfinite(hacc)) or np.any(hacc < 0):
+            raise ValueError(f"hacc_m: must be finite and >= 0, got {hacc_m!r}")
+        self.n = n
+        self.rng = rng
+        self.mode = mode
+        self.params = params
+        self.ideal = mode == "ideal"
+        self.hacc = np.zeros(n) if self.ideal else hacc
+        self.sigma_axis = self.hacc / math.sqrt(2.0)
+        self.sigma_vert = self.hacc * params.vertical_ratio
+        self.time_s = 0.0
+        self.has_fix = np.zeros(n, dtype=np.bool_)
+        self.fix_time = np.zeros(n)
+        self.fix_pos = np.zeros((n, 3))
+        self.fix_vel = np.zeros((n, 3))
+        self.fix_count = np.zeros(n, dtype=np.int64)
+        # Start the error in its stationary distribution, so statistics hold from t = 0.
+        sig = np.stack([self.sigma_axis, self.sigma_axis, self.sigma_vert], axis=1)
+        self.err = rng.standard_normal((n, 3)) * sig
+        self.err_time = np.zeros(n)
+        self.offset = self.err.copy()
+        # Independent phases: the first fix of each receiver comes somewhere in one interval.
+        self.next_fix = rng.uniform(0.0, 1.0, n) * self._intervals(n)
+
+    def _intervals(self, k: int) -> FloatArray:
+        p = self.params
+        draw = self.rng.normal(p.interval_mean_s, p.interval_std_s, k)
+        return np.asarray(np.clip(draw, p.interval_min_s, p.interval_max_s))
+
+    def step(self, dt: float, true_pos: FloatArray, true_vel: FloatArray) -> BoolArray:
+        """Advance by ``dt`` to the new true states; returns which receivers got a fix."""
+        if not dt > 0:
+            raise ValueError(f"dt must be > 0, got {dt}")
+        self.time_s += dt
+        t = self.time_s
+        if self.ideal:
+            self.fix_pos = np.array(true_pos, dtype=np.float64)
+            self.fix_vel = np.array(true_vel, dtype=np.float64)
+            self.fix_time[:] = t
+            self.has_fix[:] = True
+            self.fix_count += 1
+            return np.ones(self.n, dtype=np.bool_)
+        self.offset += (self.err - self.offset) * min(1.0, dt / self.params.ekf_tau_s)
+        due = self.next_fix <= t
+        idx = np.flatnonzero(due)
+        if idx.size:
+            k = idx.size
+            age = t - self.err_time[idx]
+            phi = np.exp(-age / self.params.error_tau_s)[:, None]
+            sig = np.stack(
+                [self.sigma_axis[idx], self.sigma_axis[idx], self.sigma_vert[idx]], axis=1
+            )
+            self.err[idx] = self.err[idx] * phi + self.rng.standard_normal((k, 3)) * sig * np.sqrt(
+                1.0 - phi * phi
+            )
+            self.err_time[idx] = t
+            vel_err = self.rng.standard_normal((k, 3)) * self.params.velocity_sigma_mps
+            vel_err[:, 2] *= 0.5
+            self.fix_pos[idx] = true_pos[idx] + self.err[idx]
+            self.fix_vel[idx] = true_vel[idx] + vel_err
+            self.fix_time[idx] = t
+            self.has_fix[idx] = True
+            self.fix_count[idx] += 1
+            # Next fix one interval after this one (not after `t`), so the physics
+            # step does not stretch the intervals.
+            nxt = self.next_fix[idx] + self._intervals(k)
+            self.next_fix[idx] = np.maximum(nxt, t + 1e-9)
+        return due
+
+    def reported(self, i: int, t: float) -> tuple[FloatArray, FloatArray]:
+        """Position and velocity receiver ``i`` reports at model time ``t``."""
+        age = max(0.0, t - float(self.fix_time[i]))
+        return self.fix_pos[i] + self.fix_vel[i] * age, self.fix_vel[i].copy()
+
+    def reported_all(self, t: float) -> FloatArray:
+        """Reported positions of all receivers at model time ``t``, (N, 3)."""
+        age = np.maximum(0.0, t - self.fix_time)
+        return np.asarray(self.fix_pos + self.fix_vel * age[:, None])
+
+
+class RadioLossModel:
+    """Per-frame delivery of a broadcast radio as a function of distance (SPEC §8).
+
+    ``loss`` is ``"none"`` (every frame arrives), a probability in [0, 1] (fixed loss
+    at any distance), or ``"xbee"``: the XBee 3 802.15.4 curve measured in the
+    dissertation — no loss up to ``near_m`` (10 m), rising linearly to the plateau
+    ``plateau`` (10 %) at ``far_m`` (15 m), flat until ``knee_m`` (60 % of the range),
+    then rising quadratically to certain loss at ``range_m`` (default 100 m) and
+    beyond.
+
+    ``latency_s`` is the mean delivery delay (a 100-byte frame at 250 kbit/s takes
+    3.2 ms on air, plus framing and the serial link: ≈ 5 ms); each frame gets a
+    delay uniform in ``latency ± jitter``.
+    """
+
+    def __init__(
+        self,
+        loss: str | float = "none",
+        *,
+        range_m: float = 100.0,
+        near_m: float = 10.0,
+        far_m: float = 15.0,
+        plateau: float = 0.10,
+        latency_s: float = 0.005,
+        jitter_s: float = 0.001,
+    ) -> None:
+        if isinstance(loss, str):
+            if loss not in ("none", "xbee"):
+                raise ValueError(
+                    f"packet_loss: expected 'none', 'xbee' or a probability 0..1, got {loss!r}"
+                )
+            self.kind = loss
+            self.p_fixed = 0.0
+        elif isinstance(loss, int | float) and not isinstance(loss, bool):
+            if not (math.isfinite(loss) and 0.0 <= loss <= 1.0):
+                raise ValueError(f"packet_loss: a probability must be within 0..1, got {loss!r}")
+            self.kind = "fixed"
+            self.p_fixed = float(loss)
+        else:
+            raise ValueError(
+                f"packet_loss: expected 'none', 'xbee' or a probability 0..1, got {loss!r}"
+            )
+        if not (0 < near_m < far_m < range_m) or not math.isfinite(range_m):
+            raise ValueError(
+                f"radio distances must satisfy 0 < near_m < far_m < range_m, got "
+                f"{near_m}, {far_m}, {range_m}"
+            )
+        if not 0.0 <= plateau <= 1.0:
+            raise ValueError(f"plateau: must be within 0..1, got {plateau}")
+        if not (latency_s >= 0 and 0 <= jitter_s <= latency_s):
+            raise ValueError(
+                "latency_s and jitter_s: need 0 <= jitter_s <= latency_s, "
+                f"got {latency_s}, {jitter_s}"
+            )
+        self.range_m = range_m
+        self.near_m = near_m
+        self.far_m = far_m
+        self.knee_m = max(far_m, 0.6 * range_m)
+        self.plateau = plateau
+        self.latency_s = latency_s
+        self.jitter_s = jitter_s
+
+    def loss_probability(self, distance_m: npt.ArrayLike) -> FloatArray:
+        """Probability that a frame sent over ``distance_m`` is lost."""
+        d = np.asarray(distance_m, dtype=np.float64)
+        if self.kind == "none":
+            return np.zeros_like(d)
+        if self.kind == "fixed":
+            return np.full_like(d, self.p_fixed)
+        ramp = self.plateau * (d - self.near_m) / (self.far_m - self.near_m)
+        tail = (
+            self.plateau
+            + (1.0 - self.plateau) * ((d - self.knee_m) / (self.range_m - self.knee_m)) ** 2
+        )
+        p = np.where(d <= self.near_m, 0.0, np.where(d <= self.far_m, ramp, self.plateau))
+        p = np.where(d > self.knee_m, tail, p)
+        return np.asarray(np.where(d >= self.range_m, 1.0, p))
+
+    def delivered(
+        self, sender_pos: FloatArray, receiver_pos: FloatArray, rng: np.random.Generator
+    ) -> BoolArray:
+        """Which of the (N, 3) receivers get one frame from ``sender_pos`` (3,)."""
+        if self.kind == "none":
+            return np.ones(receiver_pos.shape[0], dtype=np.bool_)
+        diff = receiver_pos - sender_pos
+        dist = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+        draw = rng.random(receiver_pos.shape[0])
+        return np.asarray(draw >= self.loss_probability(dist))
+
+    def latency(self, rng: np.random.Generator) -> float:
+        """Delivery delay of one frame, seconds."""
+        if self.jitter_s == 0:
+            return self.latency_s
+        return float(self.latency_s + rng.uniform(-self.jitter_s, self.jitter_s))

@@ -1,0 +1,390 @@
+"""The simulated world: vehicles, GPS receivers and the radio medium on one event loop.
+
+``SimWorld`` owns the pure models of ``swarm_agent.sim.models`` and steps them in a
+single coroutine, ``run()``, at ``physics_hz`` on the running loop's clock — real
+or virtual (``swarm_agent.sim.vloop``). Agents talk to it only through the handles
+it hands out, which implement the ordinary interfaces: ``world.vehicle(i)`` is a
+``Vehicle`` (``swarm_agent.vehicles.sim.SimVehicle``), ``world.radio(i)`` a ``Radio``
+(``swarm_agent.radios.sim.SimRadio``). Ground truth is published as
+``WorldSample`` snapshots for recorders and metrics.
+
+Indices ``i`` are 0-based positions in the vehicle list; ``ids[i]`` is the UAV id.
+May import numpy, the sim models and the sim vehicle/radio handles; never the
+runtime or the agent.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import pymap3d
+
+from swarm_agent.radios.sim import SimRadio
+from swarm_agent.sim.models import (
+    FloatArray,
+    GpsArrayModel,
+    GpsParams,
+    Mode,
+    RadioLossModel,
+    VehicleArrayModel,
+    VehicleLimits,
+)
+from swarm_agent.vehicles.sim import SimVehicle
+
+#: PX4-style flight-mode names reported for each model mode.
+FLIGHT_MODE_NAMES: dict[int, str] = {
+    Mode.GROUND: "READY",
+    Mode.TAKEOFF: "TAKEOFF",
+    Mode.POSITION: "OFFBOARD",
+    Mode.HOLD: "HOLD",
+    Mode.LAND: "LAND",
+}
+
+#: Battery drain, percent per second, in the air (≈ 20 min endurance) and armed on the ground.
+BATTERY_DRAIN_AIR_PCT_S = 100.0 / 1200.0
+BATTERY_DRAIN_IDLE_PCT_S = 0.01
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleSpec:
+    """One simulated UAV: who it is, where it starts, how it flies."""
+
+    id: int
+    start_ne: tuple[float, float] = (0.0, 0.0)
+    """Start position, metres north/east of the origin (on the ground)."""
+    ground_down_m: float = 0.0
+    """Ground level under the start, NED down (0: the origin's altitude)."""
+    gps_hacc_m: float = 1.0
+    """GPS horizontal accuracy (DRMS) of this UAV's receiver."""
+    limits: VehicleLimits = field(default_factory=VehicleLimits)
+    battery_pct: float = 100.0
+
+
+@dataclass(frozen=True, slots=True)
+class WorldSample:
+    """Ground truth of all vehicles at one instant (loop time ``time_s``)."""
+
+    time_s: float
+    ids: tuple[int, ...]
+    position_ned: FloatArray
+    """(N, 3) true positions."""
+    velocity_ned: FloatArray
+    """(N, 3) true velocities."""
+    flight_modes: tuple[str, ...]
+
+    def rows(
+        self,
+    ) -> Iterator[tuple[float, int, tuple[float, float, float], tuple[float, float, float], str]]:
+        """``(t, id, true ned, true vel, flight mode)`` per vehicle."""
+        for k, uav in enumerate(self.ids):
+            p = self.position_ned[k]
+            v = self.velocity_ned[k]
+            yield (
+                self.time_s,
+                uav,
+                (float(p[0]), float(p[1]), float(p[2])),
+                (float(v[0]), float(v[1]), float(v[2])),
+                self.flight_modes[k],
+            )
+
+
+@dataclass
+class MediumStats:
+    """What the simulated radio medium did (the simulator sees every loss)."""
+
+    frames: int = 0
+    """Frames broadcast."""
+    delivered: int = 0
+    """Frame copies handed to an open receiver."""
+    lost: int = 0
+    """Frame copies the loss model dropped on the way to an open receiver."""
+
+
+def _default_specs(n: int) -> list[VehicleSpec]:
+    # A square grid 10 m apart, so that N vehicles never start on top of each other.
+    side = max(1, math.ceil(math.sqrt(n)))
+    return [
+        VehicleSpec(id=k + 1, start_ne=(10.0 * (k // side), 10.0 * (k % side))) for k in range(n)
+    ]
+
+
+class SimWorld:
+    """N simulated UAVs, their GPS and one shared radio medium.
+
+    ``vehicles`` is a count (UAVs 1..N on a 10 m grid) or a list of ``VehicleSpec``.
+    ``origin`` is the mission origin (latitude °, longitude °, altitude AMSL m).
+    ``seed`` fixes every random draw (GPS, gusts, radio loss and latency), each from
+    its own stream, so the same seed and the same inputs give the same run.
+    ``gps`` is ``"measured"`` (the SPEC §8 receiver) or ``"ideal"``;
+    ``packet_loss`` is ``"none"``, ``"xbee"`` or a probability (``RadioLossModel``).
+    Samples of the ground truth are taken at ``sample_hz`` and passed to listeners
+    (``add_listener``) and, if ``keep_history``, appended to ``history``.
+    """
+
+    def __init__(
+        self,
+        vehicles: int | Sequence[VehicleSpec],
+        origin: tuple[float, float, float],
+        seed: int = 0,
+        *,
+        gps: str = "measured",
+        packet_loss: str | float = "none",
+        physics_hz: float = 50.0,
+        sample_hz: float = 10.0,
+        keep_history: bool = True,
+        wind_ne_mps: tuple[float, float] = (0.0, 0.0),
+        gust_std_mps: float = 0.0,
+        radio_range_m: float = 100.0,
+        radio_latency_s: float = 0.005,
+        radio_jitter_s: float = 0.001,
+        gps_params: GpsParams | None = None,
+    ) -> None:
+        if isinstance(vehicles, bool):
+            raise ValueError("vehicles: expected a count or a list of VehicleSpec")
+        if isinstance(vehicles, int):
+            if vehicles < 1:
+                raise ValueError(f"vehicles: need at least one, got {vehicles}")
+            specs = _default_specs(vehicles)
+        else:
+            specs = list(vehicles)
+            if not specs:
+                raise ValueError("vehicles: need at least one VehicleSpec")
+            if not all(isinstance(s, VehicleSpec) for s in specs):
+                raise ValueError("vehicles: expected a count or a list of VehicleSpec")
+        ids = [s.id for s in specs]
+        if len(set(ids)) != len(ids):
+            raise ValueError(f"vehicles: duplicate UAV ids in {ids}")
+        if len(origin) != 3 or not all(math.isfinite(x) for x in origin):
+            raise ValueError(f"origin: expected (latitude, longitude, altitude), got {origin!r}")
+        if not (-90.0 <= origin[0] <= 90.0 and -180.0 <= origin[1] <= 180.0):
+            raise ValueError(f"origin: latitude/longitude out of range: {origin!r}")
+        if not (math.isfinite(physics_hz) and physics_hz > 0):
+            raise ValueError(f"physics_hz: must be > 0, got {physics_hz}")
+        if not (math.isfinite(sample_hz) and sample_hz > 0):
+            raise ValueError(f"sample_hz: must be > 0, got {sample_hz}")
+        for s in specs:
+            if not all(math.isfinite(x) for x in (*s.start_ne, s.ground_down_m)):
+                raise ValueError(f"UAV {s.id}: start and ground must be finite")
+            if not 0.0 <= s.battery_pct <= 100.0:
+                raise ValueError(f"UAV {s.id}: battery_pct must be within 0..100")
+
+        self.specs = specs
+        self.ids: tuple[int, ...] = tuple(ids)
+        self.n = len(specs)
+        self.origin = (float(origin[0]), float(origin[1]), float(origin[2]))
+        self.seed = seed
+        self.dt = 1.0 / physics_hz
+        self.sample_period = 1.0 / sample_hz
+        streams = np.random.SeedSequence(seed).spawn(4)
+        self._rng_vehicle = np.random.default_rng(streams[0])
+        self._rng_gps = np.random.default_rng(streams[1])
+        self._rng_radio = np.random.default_rng(streams[2])
+        start = np.array([(s.start_ne[0], s.start_ne[1], s.ground_down_m) for s in specs])
+        self.vehicles = VehicleArrayModel(
+            start,
+            [s.limits for s in specs],
+            rng=self._rng_vehicle,
+            wind_ne_mps=wind_ne_mps,
+            gust_std_mps=gust_std_mps,
+        )
+        self.gps = GpsArrayModel(
+            self.n,
+            rng=self._rng_gps,
+            hacc_m=[s.gps_hacc_m for s in specs],
+            mode=gps,
+            params=gps_params or GpsParams(),
+        )
+        self.radio_model = RadioLossModel(
+            packet_loss, range_m=radio_range_m, latency_s=radio_latency_s, jitter_s=radio_jitter_s
+        )
+        self.battery = np.array([s.battery_pct for s in specs], dtype=np.float64)
+        self.keep_history = keep_history
+        self.history: list[WorldSample] = []
+        self.medium_stats = MediumStats()
+        self._listeners: list[Callable[[WorldSample], None]] = []
+        self._t0: float | None = None
+        self._samples_taken = 0
+        self._running = False
+        self._link_dead = np.zeros(self.n, dtype=np.bool_)
+        self._radio_dead = np.zeros(self.n, dtype=np.bool_)
+        self._radio_open = np.zeros(self.n, dtype=np.bool_)
+        self._vehicle_handles: dict[int, SimVehicle] = {}
+        self._reported_cache: (
+            tuple[float, float, tuple[FloatArray, FloatArray, FloatArray]] | None
+        ) = None
+        self._radio_handles: dict[int, SimRadio] = {}
+
+    # -- handles ---------------------------------------------------------------------
+    def _index(self, i: int) -> int:
+        if not isinstance(i, int) or not 0 <= i < self.n:
+            raise IndexError(f"vehicle index must be 0..{self.n - 1}, got {i!r}")
+        return i
+
+    def index_of(self, uav_id: int) -> int:
+        """Index of the UAV with id ``uav_id``."""
+        try:
+            return self.ids.index(uav_id)
+        except ValueError:
+            raise KeyError(f"no UAV with id {uav_id} (ids: {list(self.ids)})") from None
+
+    def vehicle(self, i: int) -> SimVehicle:
+        """The ``Vehicle`` handle of vehicle ``i`` (the same object on every call)."""
+        i = self._index(i)
+        if i not in self._vehicle_handles:
+            self._vehicle_handles[i] = SimVehicle(self, i)
+        return self._vehicle_handles[i]
+
+    def radio(self, i: int) -> SimRadio:
+        """The ``Radio`` handle of vehicle ``i`` (the same object on every call)."""
+        i = self._index(i)
+        if i not in self._radio_handles:
+            self._radio_handles[i] = SimRadio(self, i)
+        return self._radio_handles[i]
+
+    def add_listener(self, callback: Callable[[WorldSample], None]) -> None:
+        """Call ``callback(sample)`` at every ground-truth sample (``sample_hz``)."""
+        self._listeners.append(callback)
+
+    # -- faults ------------------------------------------------------------------------
+    def kill_link(self, i: int) -> None:
+        """Lose the flight-controller link of vehicle ``i``: telemetry stops, commands fail.
+
+        The vehicle itself flies on (and falls back to HOLD once setpoints stop).
+        """
+        self._link_dead[self._index(i)] = True
+
+    def kill_radio(self, i: int) -> None:
+        """Vehicle ``i``'s radio dies: it neither sends nor receives; ``healthy`` is False."""
+        self._radio_dead[self._index(i)] = True
+
+    def link_ok(self, i: int) -> bool:
+        return not bool(self._link_dead[i])
+
+    def radio_alive(self, i: int) -> bool:
+        return not bool(self._radio_dead[i])
+
+    # -- time ------------------------------------------------------------------------
+    @property
+    def running(self) -> bool:
+        return self._running
+
+    @property
+    def started(self) -> bool:
+        """True once ``run()`` has begun (model time is mapped onto the loop clock)."""
+        return self._t0 is not None
+
+    @property
+    def time_s(self) -> float:
+        """Loop time of the last physics step."""
+        return (self._t0 or 0.0) + self.vehicles.time_s
+
+    def model_time(self, loop_time: float) -> float:
+        return loop_time - (self._t0 or 0.0)
+
+    async def run(self) -> None:
+        """Step the physics at ``physics_hz`` on the running loop until cancelled."""
+        if self._running:
+            raise RuntimeError("SimWorld.run() is already running")
+        loop = asyncio.get_running_loop()
+        self._running = True
+        # Model time continues where it stopped if run() is started again.
+        self._t0 = loop.time() - self.vehicles.time_s
+        if self._samples_taken == 0:
+            self._publish()
+        next_t = loop.time()
+        try:
+            while True:
+                next_t += self.dt
+                delay = next_t - loop.time()
+                await asyncio.sleep(delay if delay > 0 else 0)
+                self.step()
+        finally:
+            self._running = False
+
+    def step(self) -> None:
+        """One physics step of ``1/physics_hz`` (``run()`` calls this; tests may too)."""
+        dt = self.dt
+        vehicles = self.vehicles
+        vehicles.step(dt, None if self.gps.ideal else self.gps.offset)
+        self.gps.step(dt, vehicles.pos, vehicles.vel)
+        in_air = vehicles.in_air()
+        drain = np.where(
+            in_air, BATTERY_DRAIN_AIR_PCT_S, np.where(vehicles.armed, BATTERY_DRAIN_IDLE_PCT_S, 0.0)
+        )
+        self.battery = np.maximum(self.battery - drain * dt, 0.0)
+        if vehicles.time_s + 0.5 * dt >= self._samples_taken * self.sample_period:
+            self._publish()
+
+    def _publish(self) -> None:
+        self._samples_taken += 1
+        if self.keep_history or self._listeners:
+            sample = self.sample()
+            if self.keep_history:
+                self.history.append(sample)
+            for callback in self._listeners:
+                callback(sample)
+
+    def sample(self) -> WorldSample:
+        """Ground truth now."""
+        return WorldSample(
+            time_s=self.time_s,
+            ids=self.ids,
+            position_ned=self.vehicles.pos.copy(),
+            velocity_ned=self.vehicles.vel.copy(),
+            flight_modes=tuple(FLIGHT_MODE_NAMES[int(m)] for m in self.vehicles.mode),
+        )
+
+    def reported(self, now: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """What every receiver reports at loop time ``now``: NED positions (N, 3),
+        NED velocities (N, 3) and geodetic ``(lat, lon, alt)`` rows (N, 3).
+
+        Computed once per instant for all vehicles (one vectorised pymap3d call)
+        and cached, as all telemetry streams tick on the same grid.
+        """
+        cache = self._reported_cache
+        if cache is not None and cache[0] == now and cache[1] == self.vehicles.time_s:
+            return cache[2]
+        pos = self.gps.reported_all(self.model_time(now))
+        lat, lon, alt = pymap3d.ned2geodetic(pos[:, 0], pos[:, 1], pos[:, 2], *self.origin)
+        geo = np.stack([np.asarray(lat), np.asarray(lon), np.asarray(alt)], axis=1)
+        value = (pos, self.gps.fix_vel.copy(), geo)
+        self._reported_cache = (now, self.vehicles.time_s, value)
+        return value
+
+    def flight_mode(self, i: int) -> str:
+        return FLIGHT_MODE_NAMES[int(self.vehicles.mode[i])]
+
+    # -- radio medium ------------------------------------------------------------------
+    def radio_opened(self, i: int) -> None:
+        self._radio_open[i] = True
+
+    def radio_closed(self, i: int) -> None:
+        self._radio_open[i] = False
+
+    def broadcast(self, sender: int, frame: bytes) -> None:
+        """Deliver ``frame`` from radio ``sender`` to the others after the radio latency.
+
+        The loss model decides per receiver from the true distance at sending time.
+        """
+        self.medium_stats.frames += 1
+        pos = self.vehicles.pos
+        listening = self._radio_open & ~self._radio_dead
+        listening[sender] = False
+        delivered = self.radio_model.delivered(pos[sender], pos, self._rng_radio) & listening
+        idx = np.flatnonzero(delivered)
+        self.medium_stats.lost += int(np.count_nonzero(listening)) - idx.size
+        if idx.size == 0:
+            return
+        delay = self.radio_model.latency(self._rng_radio)
+        asyncio.get_running_loop().call_later(delay, self._deliver, frame, idx.tolist())
+
+    def _deliver(self, frame: bytes, receivers: list[int]) -> None:
+        handles = self._radio_handles
+        for i in receivers:
+            radio = handles.get(i)
+            if radio is not None and radio.push(frame):
+                self.medium_stats.delivered += 1

@@ -1,0 +1,308 @@
+"""The ``sim://`` vehicle: a ``Vehicle`` backed by the built-in simulator's world.
+
+``SimVehicle`` is a handle on one vehicle of a ``swarm_agent.sim.world.SimWorld``;
+it behaves like a PX4 multicopter behind MAVSDK (flight-mode names, offboard
+preconditions and failsafe, take-off and landing that take their time) so the agent
+cannot tell it from the real thing. ``open_sim_vehicle`` makes a private
+one-vehicle world for ``sim://`` used on its own.
+
+Time comes only from the running loop, so the vehicle works in virtual time. May
+import ``swarm_agent.core`` and ``swarm_agent.sim.models``; the world is imported
+only inside ``open_sim_vehicle`` (the world imports this module).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+from collections.abc import AsyncIterator, Mapping
+from typing import TYPE_CHECKING, Any
+from urllib.parse import parse_qsl, urlsplit
+
+from swarm_agent.core.neighbours import Vec3
+from swarm_agent.core.params import BehaviourParams
+from swarm_agent.sim.models import CommandRejected, Mode
+from swarm_agent.vehicles.base import Telemetry, VehicleError
+
+if TYPE_CHECKING:
+    from swarm_agent.sim.world import SimWorld
+
+#: Telemetry rate, Hz (MAVSDK's default position rate is similar).
+TELEMETRY_HZ = 10.0
+
+
+class SimVehicle:
+    """Vehicle ``index`` of a simulated world, behind the ``Vehicle`` protocol."""
+
+    def __init__(self, world: SimWorld, index: int, *, owns_world: bool = False) -> None:
+        self._world = world
+        self._i = index
+        self._owns_world = owns_world
+        self._physics: asyncio.Task[None] | None = None
+        self._connected = False
+        self._closed = False
+        self._closed_event: asyncio.Event | None = None
+        self.uav_id = world.ids[index]
+
+    # -- helpers -----------------------------------------------------------------------
+    def _name(self) -> str:
+        return f"sim vehicle {self.uav_id}"
+
+    def _check_link(self) -> None:
+        if self._closed:
+            raise VehicleError(f"{self._name()}: closed")
+        if not self._connected:
+            raise VehicleError(f"{self._name()}: not connected")
+        if not self._world.link_ok(self._i):
+            raise VehicleError(f"{self._name()}: link to the flight controller lost")
+
+    def _check_running(self) -> None:
+        if not self._world.running:
+            raise VehicleError(f"{self._name()}: the simulated world is not running")
+
+    def _event(self) -> asyncio.Event:
+        if self._closed_event is None:
+            self._closed_event = asyncio.Event()
+            if self._closed:
+                self._closed_event.set()
+        return self._closed_event
+
+    @property
+    def link_ok(self) -> bool:
+        return self._world.link_ok(self._i) and not self._closed
+
+    # -- Vehicle protocol ----------------------------------------------------------------
+    async def connect(self) -> None:
+        if self._closed:
+            raise VehicleError(f"{self._name()}: closed")
+        if not self._world.link_ok(self._i):
+            raise VehicleError(f"{self._name()}: no link to the flight controller")
+        if self._owns_world and self._physics is None:
+            self._physics = asyncio.create_task(
+                self._world.run(), name=f"sim-physics-{self.uav_id}"
+            )
+        self._connected = True
+
+    async def wait_ready(self, timeout_s: float) -> None:
+        self._check_link()
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + timeout_s
+        while not bool(self._world.gps.has_fix[self._i]):
+            if loop.time() >= deadline:
+                raise VehicleError(
+                    f"{self._name()}: not ready within {timeout_s} s (no GPS fix"
+                    + ("" if self._world.running else "; the simulated world is not running")
+                    + ")"
+                )
+            await asyncio.sleep(min(self._world.dt, max(deadline - loop.time(), 0.0)))
+            self._check_link()
+
+    async def arm(self) -> None:
+        self._check_link()
+        if not bool(self._world.gps.has_fix[self._i]):
+            raise VehicleError(f"{self._name()}: arming refused, no GPS fix yet")
+        self._world.vehicles.arm(self._i)
+
+    async def takeoff(self, altitude_m: float) -> None:
+        self._check_link()
+        self._check_running()
+        try:
+            self._world.vehicles.takeoff(self._i, altitude_m)
+        except CommandRejected as exc:
+            raise VehicleError(f"{self._name()}: {exc}") from None
+        model = self._world.vehicles
+        while True:
+            await asyncio.sleep(self._world.dt)
+            self._check_link()
+            mode = int(model.mode[self._i])
+            if mode == Mode.HOLD:
+                return
+            if mode != Mode.TAKEOFF:
+                raise VehicleError(
+                    f"{self._name()}: take-off interrupted (now {self._world.flight_mode(self._i)})"
+                )
+            self._check_running()
+
+    async def set_position_setpoint(self, position_ned: Vec3, speed_mps: float) -> None:
+        self._check_link()
+        try:
+            self._world.vehicles.set_setpoint(self._i, position_ned, speed_mps)
+        except CommandRejected as exc:
+            raise VehicleError(f"{self._name()}: {exc}") from None
+
+    async def start_offboard(self) -> None:
+        self._check_link()
+        try:
+            self._world.vehicles.start_offboard(self._i)
+        except CommandRejected as exc:
+            raise VehicleError(f"{self._name()}: {exc}") from None
+
+    async def hold(self) -> None:
+        self._check_link()
+        self._world.vehicles.hold(self._i)
+
+    async def land(self) -> None:
+        self._check_link()
+        model = self._world.vehicles
+        if int(model.mode[self._i]) == Mode.GROUND:
+            return
+        self._check_running()
+        model.land(self._i)
+        while True:
+            await asyncio.sleep(self._world.dt)
+            self._check_link()
+            mode = int(model.mode[self._i])
+            if mode == Mode.GROUND:
+                return
+            if mode != Mode.LAND:
+                raise VehicleError(
+                    f"{self._name()}: landing interrupted (now {self._world.flight_mode(self._i)})"
+                )
+            self._check_running()
+
+    async def disarm(self) -> None:
+        self._check_link()
+        try:
+            self._world.vehicles.disarm(self._i)
+        except CommandRejected as exc:
+            raise VehicleError(f"{self._name()}: {exc}") from None
+
+    def snapshot(self) -> Telemetry:
+        """What the flight controller reports now (needs a running loop and a GPS fix)."""
+        world = self._world
+        i = self._i
+        now = asyncio.get_running_loop().time()
+        positions, velocities, geodetic = world.reported(now)
+        pos, vel = positions[i], velocities[i]
+        lat, lon, alt = geodetic[i]
+        model = world.vehicles
+        acc = model.acc[i]
+        return Telemetry(
+            time_s=now,
+            position_ned=(float(pos[0]), float(pos[1]), float(pos[2])),
+            latitude_deg=float(lat),
+            longitude_deg=float(lon),
+            altitude_amsl_m=float(alt),
+            velocity_ned=(float(vel[0]), float(vel[1]), float(vel[2])),
+            accel_ned=(float(acc[0]), float(acc[1]), float(acc[2])),
+            gps_hacc_m=float(world.gps.hacc[i]),
+            armed=bool(model.armed[i]),
+            in_air=bool(model.in_air()[i]),
+            battery_pct=float(world.battery[i]),
+            flight_mode=world.flight_mode(i),
+            link_ok=self.link_ok,
+        )
+
+    def telemetry(self) -> AsyncIterator[Telemetry]:
+        return self._telemetry()
+
+    async def _telemetry(self) -> AsyncIterator[Telemetry]:
+        loop = asyncio.get_running_loop()
+        period = 1.0 / TELEMETRY_HZ
+        closed = self._event()
+        # Every stream ticks on the same grid k·period, so the world computes the
+        # reported positions of all vehicles once per tick.
+        tick = math.floor(loop.time() / period)
+        while not self._closed:
+            if not self._world.link_ok(self._i):
+                # A lost link: one last snapshot saying so, then silence until closed.
+                if self._world.gps.has_fix[self._i]:
+                    yield self.snapshot()
+                await closed.wait()
+                return
+            if self._connected and self._world.gps.has_fix[self._i]:
+                yield self.snapshot()
+            # A slow consumer skips ticks rather than bursting to catch up.
+            tick = max(tick + 1, math.floor(loop.time() / period) + 1)
+            await asyncio.sleep(max(tick * period - loop.time(), 0.0))
+
+    async def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        self._connected = False
+        if self._closed_event is not None:
+            self._closed_event.set()
+        task, self._physics = self._physics, None
+        if task is not None:
+            task.cancel()
+            try:
+                await task
+            except asyncio.CancelledError:
+                current = asyncio.current_task()
+                if current is not None and current.cancelling():
+                    raise
+
+
+def _parse_float(key: str, text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise ValueError(f"sim:// URL: {key}={text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise ValueError(f"sim:// URL: {key}={text!r} must be finite")
+    return value
+
+
+def parse_sim_url(url: str) -> dict[str, Any]:
+    """``sim://?start=N,E&seed=S&gps=ideal|measured&id=K`` → its options (validated)."""
+    parts = urlsplit(url)
+    if parts.scheme != "sim":
+        raise ValueError(f"not a sim:// URL: {url!r}")
+    if parts.path not in ("", "/"):
+        raise ValueError(f"sim:// URL: unexpected path {parts.path!r} in {url!r}")
+    options: dict[str, Any] = {"start": (0.0, 0.0), "seed": 0, "gps": "measured", "id": 1}
+    for key, value in parse_qsl(parts.query, keep_blank_values=True, strict_parsing=False):
+        if key == "start":
+            fields = value.split(",")
+            if len(fields) != 2:
+                raise ValueError(
+                    f"sim:// URL: start={value!r}, expected start=NORTH,EAST in metres"
+                )
+            options["start"] = (_parse_float("start", fields[0]), _parse_float("start", fields[1]))
+        elif key == "seed":
+            try:
+                options["seed"] = int(value)
+            except ValueError:
+                raise ValueError(f"sim:// URL: seed={value!r} is not an integer") from None
+        elif key == "gps":
+            if value not in ("ideal", "measured"):
+                raise ValueError(f"sim:// URL: gps={value!r}, expected 'ideal' or 'measured'")
+            options["gps"] = value
+        elif key == "id":
+            try:
+                options["id"] = int(value)
+            except ValueError:
+                raise ValueError(f"sim:// URL: id={value!r} is not an integer") from None
+        else:
+            raise ValueError(
+                f"sim:// URL: unknown option {key!r} (known: start, seed, gps, id) in {url!r}"
+            )
+    return options
+
+
+def open_sim_vehicle(
+    url: str,
+    origin: tuple[float, float, float],
+    params: BehaviourParams | Mapping[str, float] | None = None,
+) -> SimVehicle:
+    """A vehicle in a private one-vehicle world; its physics starts on ``connect()``.
+
+    ``params`` supplies ``max_accel_mps2``, ``jerk_mps3`` and ``gps_hacc_m``.
+    """
+    from swarm_agent.sim.models import VehicleLimits
+    from swarm_agent.sim.world import SimWorld, VehicleSpec
+
+    options = parse_sim_url(url)
+    if params is None:
+        params = BehaviourParams()
+    elif not isinstance(params, BehaviourParams):
+        params = BehaviourParams().replace(**dict(params))
+    spec = VehicleSpec(
+        id=options["id"],
+        start_ne=options["start"],
+        gps_hacc_m=params.gps_hacc_m,
+        limits=VehicleLimits(max_accel_mps2=params.max_accel_mps2, jerk_mps3=params.jerk_mps3),
+    )
+    world = SimWorld([spec], origin, options["seed"], gps=options["gps"], keep_history=False)
+    return SimVehicle(world, 0, owns_world=True)
