@@ -43,6 +43,19 @@ __all__ = [
     "risk",
 ]
 
+#: A flock member limits the flight step (4.33–4.36) only when it is ahead by more than
+#: this cosine (θ < 84°). Literally "cos θ > 0" lets a member beside me (θ ≈ 90°) that is a
+#: hair closer than the desired distance freeze me (step 0) — and, symmetrically, it too:
+#: two members abreast at the desired distance, the flock's own equilibrium, deadlock.
+#: Members beside me are kept at the desired distance by the members force instead.
+AHEAD_COS = 0.1
+
+#: Least speed, as a share of max speed, after the no-backwards reflection (4.38).
+#: The formula alone gives 0 when new_dir points straight back, and a flock in a line
+#: (the leader pulled back by the last member, each follower blocked by the step rule
+#: behind a member closer than desired) then waits for ever.
+REFLECTED_SPEED_FLOOR = 0.2
+
 #: Blocking test (4.6): the repulsion blocks the goal when cos_sim(F_rep, F_goal) ≤ this.
 BLOCKING_SIMILARITY = -0.7
 
@@ -280,7 +293,7 @@ def decide(
             proj = (k * f_flock_goal[0], k * f_flock_goal[1])
             n = (n[0] - 2.0 * proj[0], n[1] - 2.0 * proj[1])
             speed = max_speed * (1.0 - (proj[0] * proj[0] + proj[1] * proj[1]))
-            speed = min(max(speed, 0.0), max_speed)
+            speed = min(max(speed, REFLECTED_SPEED_FLOOR * max_speed), max_speed)
             reflected = True
         direction = n
 
@@ -423,7 +436,7 @@ def _member_step_py(
         if h < EPS:
             continue
         c = -(nx * ox + ny * oy) / h  # cos of the angle between n and member − me
-        if c > 0.0:
+        if c > AHEAD_COS:
             s = (m.distance_m - desired) / c
             if s < best:
                 best = s
@@ -504,7 +517,7 @@ def _member_step_np(a: np.ndarray, direction: Vec2, params: BehaviourParams) -> 
     h = np.hypot(ox, oy)
     ok = h >= EPS
     c = -(direction[0] * ox + direction[1] * oy) / np.where(ok, h, 1.0)
-    front = ok & (c > 0.0)
+    front = ok & (c > AHEAD_COS)
     if not front.any():
         return math.inf
     best = float(np.min((d[front] - params.desired_flock_distance_m) / c[front]))

@@ -10,7 +10,7 @@ import pytest
 from swarm_agent.core.distances import flight_step_m
 from swarm_agent.core.neighbours import NeighbourEstimate, NeighbourState, OwnState, estimate
 from swarm_agent.core.params import BehaviourParams
-from swarm_agent.core.planner import Decision, decide, risk
+from swarm_agent.core.planner import REFLECTED_SPEED_FLOOR, Decision, decide, risk
 from swarm_agent.core.vec import Vec2, cos_sim, dot, norm, rot_right, unit
 
 P = BehaviourParams()  # safety 5, reaction 10, max speed 2, flock range 5 → desired 7, max 12
@@ -336,12 +336,14 @@ def test_reflection_when_pointing_backwards() -> None:
     assert d.speed_mps == pytest.approx(P.max_speed_mps * (1.0 - 0.5))
 
 
-def test_reflection_exactly_backwards_stops() -> None:
+def test_reflection_exactly_backwards_creeps_at_the_floor_speed() -> None:
+    # The formula max·(1 − ‖proj‖²) gives 0 here; REFLECTED_SPEED_FLOOR keeps a crawl
+    # so that a flock strung out in a line cannot deadlock (tests/core/test_planner_deadlocks).
     me = (0.0, 0.0)
     d = decide(own(me, flock=1), (100.0, 0.0), [nb(2, (-19.0, 0.0), me, flock=1)], P, 0)
     assert d.reflected
     assert d.direction_ne == pytest.approx(NORTH)
-    assert d.speed_mps == pytest.approx(0.0, abs=1e-12)
+    assert d.speed_mps == pytest.approx(REFLECTED_SPEED_FLOOR * P.max_speed_mps, abs=1e-12)
 
 
 def test_flocking_without_members_still_avoids() -> None:
