@@ -18,7 +18,8 @@ from swarm_agent.config import Profile, Scenario, load_profile, load_scenario
 from swarm_agent.config.errors import keys_at
 
 ROOT = Path(__file__).resolve().parents[2]
-PROFILES = sorted((ROOT / "profiles").glob("*.toml"))
+# Fleet files (fleet*.toml) are not mission profiles; tests/fleet checks them.
+PROFILES = sorted(p for p in (ROOT / "profiles").glob("*.toml") if not p.name.startswith("fleet"))
 # Scenario files (tools/gen_scenarios.py); scenarios/grids/ holds sweep grids, another format.
 SCENARIO_DIRS = ("ca2", "ca3", "ca4", "fl2", "fl3", "fca", "extra")
 SCENARIOS = sorted(
