@@ -60,8 +60,10 @@ class AgentConfig:
     logging: LogSettings = field(default_factory=LogSettings)
     setpoint_hz: float = 20.0
     """Offboard setpoint stream rate (PX4 needs > 2 Hz; we keep ≥ 10 Hz)."""
-    offboard_warmup_s: float = 1.0
-    """Setpoints streamed before offboard is requested (PX4 wants about a second)."""
+    offboard_warmup_s: float = 1.3
+    """Setpoints streamed before offboard is requested (PX4 wants about a second; the
+    simulated autopilot a full second from the first setpoint it receives, which arrives
+    up to a setpoint period plus the link's delay after streaming starts)."""
 
     def __post_init__(self) -> None:
         if not self.goals_ne:

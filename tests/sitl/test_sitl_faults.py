@@ -1,0 +1,133 @@
+"""Faults in a SITL run of ca2 (real processes, MAVLink and UDP on loopback): an
+autopilot process killed mid-flight sends its agent to ALARM; an agent killed
+mid-flight leaves its autopilot holding on its own; either way the other UAV finishes
+its mission without coming near."""
+
+from __future__ import annotations
+
+import asyncio
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from swarm_agent.config.scenario import load_scenario
+from swarm_agent.sitl.harness import FC_PREFIX, SitlHarness, SitlOptions
+from swarm_agent.sitl.px4 import px4_unavailable_reason
+
+ROOT = Path(__file__).resolve().parents[2]
+CA2 = ROOT / "scenarios" / "ca2.toml"
+SAFETY_M = 5.0
+
+AUTOPILOTS = [
+    "sim",
+    pytest.param(
+        "px4",
+        marks=[
+            pytest.mark.px4,
+            pytest.mark.skipif(
+                px4_unavailable_reason() is not None, reason=str(px4_unavailable_reason())
+            ),
+        ],
+    ),
+]
+
+
+def harness(autopilot: str, out: Path) -> SitlHarness:
+    options = SitlOptions(autopilot=autopilot, fast=True, figures=False)  # type: ignore[arg-type]
+    return SitlHarness(load_scenario(CA2), out, options)
+
+
+def min_true_distance(traj: Any) -> float:
+    """Closest approach of UAVs 1 and 2 over every instant both were recorded (any state)."""
+    p = traj.positions()
+    d = np.linalg.norm(p[:, 0] - p[:, 1], axis=-1)
+    d = d[np.isfinite(d)]
+    assert d.size > 100
+    return float(d.min())
+
+
+def flying(h: SitlHarness, uav: int) -> bool:
+    return h.states()[uav] == "FLYING"
+
+
+@pytest.mark.sitl
+@pytest.mark.parametrize("autopilot", AUTOPILOTS)
+async def test_killed_autopilot_sends_its_agent_to_alarm(autopilot: str, tmp_path: Path) -> None:
+    async with harness(autopilot, tmp_path) as h:
+        await h.launch()
+        await h.start_mission()
+
+        def under_way() -> bool:
+            p = h.position(1)
+            return p is not None and p[0] > 4.0 and flying(h, 1) and flying(h, 2)
+
+        assert await h.wait_for(under_way, 30.0), h.states()
+        h.kill_autopilot(1)
+        assert await h.wait_for(lambda: h.states()[1] == "ALARM", 15.0), h.states()
+        reason = h.slot(1).agent_track.alarm_reason or ""
+        assert "link" in reason or "telemetry" in reason, reason
+        assert flying(h, 2)
+        run = await h.finish()
+    m = run.metrics
+    assert m["final_states"] == {"1": "ALARM", "2": "DONE"}
+    assert m["exit_codes"]["1"]["agent"] == 1  # the agent ran and failed
+    assert m["exit_codes"]["1"]["autopilot"] == -9
+    assert "2" not in m["alarms"]
+    uav2 = next(u for u in m["uavs"] if u["id"] == 2)
+    assert uav2["reached_goal"] and uav2["mission_time_s"] > 20.0
+    assert min_true_distance(run.trajectory) >= SAFETY_M
+
+
+@pytest.mark.sitl
+@pytest.mark.parametrize("autopilot", AUTOPILOTS)
+async def test_killed_agent_leaves_its_uav_holding_and_the_other_flies_on(
+    autopilot: str, tmp_path: Path
+) -> None:
+    loop = asyncio.get_running_loop()
+    async with harness(autopilot, tmp_path) as h:
+        await h.launch()
+        await h.start_mission()
+
+        def passed() -> bool:
+            # Kill after the encounter: a UAV whose agent is gone stops broadcasting, and
+            # nobody can avoid what it cannot hear (non-cooperative traffic is out of scope).
+            p1, p2 = h.position(1), h.position(2)
+            return p1 is not None and p2 is not None and p1[0] - p2[0] > 10.0 and flying(h, 1)
+
+        assert await h.wait_for(passed, 60.0), h.states()
+        killed_s = loop.time()
+        h.kill_agent(1)
+        truth = h.slot(1).truth
+
+        def left_offboard() -> bool:
+            # Fresh truth after the kill (plus COM_OF_LOSS_T) that no longer says OFFBOARD.
+            return bool(truth.t) and truth.t[-1] > killed_s + 1.5 and truth.modes[-1] != "OFFBOARD"
+
+        assert await h.wait_for(left_offboard, 10.0), truth.modes[-5:]
+        assert truth.modes[-1] in ("HOLD", "LAND"), truth.modes[-1]
+        if autopilot == "sim":
+            assert any(e == "offboard_lost" and t > killed_s for t, e, _ in truth.events)
+        assert flying(h, 2) or h.states()[2] in ("AT_GOAL", "LANDING", "DONE")
+        run = await h.finish()
+    m = run.metrics
+    assert m["final_states"]["2"] == "DONE"
+    assert m["exit_codes"]["1"]["agent"] == -9
+    assert "2" not in m["alarms"]
+    uav2 = next(u for u in m["uavs"] if u["id"] == 2)
+    assert uav2["reached_goal"]
+    # UAV 1 after its agent died: the autopilot's own mode, hovering where it was.
+    traj = run.trajectory
+    states = traj.states()[:, traj.index(1)]
+    orphan = np.asarray([str(s).startswith(FC_PREFIX) for s in states])
+    assert orphan.sum() > 20, set(states)
+    held = np.asarray([s == FC_PREFIX + "HOLD" for s in states])
+    names, counts = np.unique(states.astype(str), return_counts=True)
+    print(f"\nUAV 1 states: {dict(zip(names.tolist(), counts.tolist(), strict=True))}")
+    if autopilot == "sim" or held.sum() > 40:
+        assert held.sum() > 40
+        north = traj.north_m[held, 0][30:]  # once stopped (braking takes about 2 s)
+        assert np.ptp(north) < 1.0
+        assert (traj.down_m[held, 0] < -3.0).all()  # still in the air: it holds
+    assert min_true_distance(traj) >= SAFETY_M
