@@ -55,6 +55,10 @@ def run(args: argparse.Namespace) -> int:
         radio = open_radio(profile.radio.url, node_id=cfg.uav_id)
     except (ConfigError, KeyFileError, ValueError) as exc:
         raise UsageError(str(exc)) from None
+    if args.quiet and not profile.vehicle.is_sim:
+        from swarm_agent.cli.autopilot_sim import _quiet_mavsdk
+
+        _quiet_mavsdk("warn")
     result = asyncio.run(_fly(cfg, vehicle, radio, keyring))
     print(
         f"uav {result.uav_id}: {result.final_state.name}, goals {result.reached_goals}/"

@@ -97,6 +97,12 @@ class Mission:
         running = now - self._clock_started_s if self._clock_started_s is not None else 0.0
         return self._clock_accum_s + running
 
+    def restart_clock(self, now: float) -> None:
+        """Start the running clock segment afresh at ``now``: the agent calls this once
+        offboard control is accepted, so the setpoint warm-up (hovering) is excluded."""
+        if self._clock_started_s is not None:
+            self._clock_started_s = now
+
     @property
     def mission_end_s(self) -> float | None:
         """When the last goal was reached (caller's clock), if it was."""

@@ -301,6 +301,7 @@ class Agent:
         # PX4 accepts offboard only after setpoints have been streaming for a while.
         await asyncio.sleep(self.cfg.offboard_warmup_s)
         await self._step(self.vehicle.start_offboard(), self.cfg.safety.command_timeout_s)
+        self.mission.restart_clock(self.now())
         self._offboard_on = True
         # Telemetry may lag the mode switch by a report or two.
         self._mode_grace_s = self.now() + 1.0

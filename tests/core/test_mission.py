@@ -85,3 +85,12 @@ def test_goal_reached_only_counts_while_flying():
     m.handle(E.PREPARE, 0.0)
     assert m.handle(E.GOAL_REACHED, 1.0) is None
     assert m.goal_index == 0
+
+
+def test_restart_clock_excludes_the_offboard_warm_up():
+    m = _flying()  # FLYING from t = 10
+    m.restart_clock(11.5)  # offboard accepted 1.5 s later
+    assert m.mission_time_s(21.5) == 10.0
+    m.handle(E.STOP, 21.5)
+    m.restart_clock(30.0)  # not running: no effect
+    assert m.mission_time_s(40.0) == 10.0
