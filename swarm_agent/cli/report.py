@@ -1,6 +1,10 @@
-"""``swarm-agent report DIR``: rebuild a sweep's summary and figures from DIR/runs.csv.
+"""``swarm-agent report DIR``: rebuild a sweep's summary and figures from DIR/runs.csv,
+or a flight's trajectory.csv, metrics.json and figures from the agents' logs in DIR.
 
-May import ``swarm_agent.sim.sweep`` and the standard library.
+The folder's kind decides: ``runs.csv`` → sweep report; ``*.jsonl`` agent logs (a
+``fleet collect`` folder, ``sim --logs``'s ``logs/``, ``run``'s log dir) → flight report.
+May import ``swarm_agent.sim.sweep``, ``swarm_agent.sim.flight_report`` and the
+standard library.
 """
 
 from __future__ import annotations
@@ -16,20 +20,38 @@ def register(subparsers: Any) -> None:
     """Add the ``report`` verb."""
     p = subparsers.add_parser(
         "report",
-        help="re-render a sweep's summary and figures",
-        description="Rebuild DIR/summary.csv, summary.json and fig_*.png from DIR/runs.csv.",
+        help="re-render a sweep's summary, or a flight's metrics and figures from its logs",
+        description=(
+            "With DIR/runs.csv: rebuild DIR/summary.csv, summary.json and fig_*.png. "
+            "With agent logs (*.jsonl) in DIR: write trajectory.csv, metrics.json and "
+            "the figures of the flight, as swarm-agent sim does."
+        ),
     )
-    p.add_argument("dir", metavar="DIR", help="output directory of swarm-agent sweep")
+    p.add_argument(
+        "dir", metavar="DIR", help="output directory of swarm-agent sweep, or a folder of logs"
+    )
+    p.add_argument(
+        "--out", type=Path, help="where a flight report goes (default DIR; not for sweeps)"
+    )
+    p.add_argument("--no-figures", action="store_true", help="flight report: skip the PNGs")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    """Rebuild the report; prints one line per setup."""
+    """Rebuild the report; prints one line per setup (sweep) or per UAV (flight)."""
     from swarm_agent.sim.sweep import GridError, write_report
 
     out = Path(args.dir)
     if not out.is_dir():
         raise UsageError(f"{out}: not a directory")
+    if not (out / "runs.csv").exists():
+        from swarm_agent.sim.flight_report import is_flight_folder
+
+        if is_flight_folder(out):
+            return _flight(out, args)
+        raise UsageError(f"{out}: no runs.csv (a sweep) and no *.jsonl agent logs (a flight)")
+    if getattr(args, "out", None) is not None:
+        raise UsageError("--out applies to flight reports only (a sweep's report goes into DIR)")
     try:
         summary = write_report(out)
     except GridError as exc:
@@ -43,6 +65,35 @@ def run(args: argparse.Namespace) -> int:
             f"unfinished {_share(s['unfinished_share'])}"
         )
     print(f"summary in {out / 'summary.csv'}")
+    return 0
+
+
+def _flight(folder: Path, args: argparse.Namespace) -> int:
+    import sys
+
+    from swarm_agent.sim.flight_report import FlightReportError, write_flight_report
+
+    try:
+        rep = write_flight_report(folder, args.out, figures=not getattr(args, "no_figures", False))
+    except FlightReportError as exc:
+        raise UsageError(str(exc)) from None
+    for w in rep.warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    m = rep.metrics
+    for u in m["uavs"]:
+        t, d = u["mission_time_s"], u["min_distance_m"]
+        print(
+            f"uav {u['id']:<4} {m['final_states'][str(u['id'])] or 'no agent_stop':<14} "
+            f"goal {'reached' if u['reached_goal'] else 'not reached':<12} "
+            f"mission time {'n/a' if t is None else f'{t:.2f} s':<9} "
+            f"min distance {'n/a' if d is None else f'{d:.2f} m'}"
+        )
+    d = m["min_distance_m"]
+    print(
+        f"all reached {m['all_reached']}, min distance "
+        f"{'n/a' if d is None else f'{d:.2f} m'}, safety violations {m['safety_violations']}"
+    )
+    print(f"report in {rep.out_dir}")
     return 0
 
 

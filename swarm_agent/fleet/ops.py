@@ -3,8 +3,9 @@
 Each operation connects to one host, does its job and returns a ``HostResult``;
 ``run_operation`` runs one operation on many hosts at once, and a host that fails
 (unreachable, refused, a remote error, even a bug) becomes a failed result without
-stopping the others. The wall clock (``wall``) is injected: ``check`` measures the
-hosts' clock offsets against it.
+stopping the others. The wall clock (``wall``) is injected: ``check`` and
+``collect`` measure the hosts' clock offsets against it (``collect`` records them in
+``OUT/fleet.json``).
 May import ``fleet.config``, ``fleet.remote``, asyncssh and the standard library.
 """
 
@@ -326,12 +327,19 @@ async def op_collect(host: Host, conn: SSHClientConnection, ctx: Context) -> Hos
     files = [p for p in dest.rglob("*") if p.is_file()]
     size = sum(p.stat().st_size for p in files)
     has_log = (dest / host.log_name).is_file()
+    # Recorded in fleet.json so that `swarm-agent report` can line the hosts' logs up.
+    offset = await clock_offset(conn, ctx.wall)
     return HostResult(
         host.name,
         has_log,
         {"uav": str(host.uav_id), "files": str(len(files)), "bytes": str(size), "dir": str(dest)},
         "" if has_log else f"no {host.log_name} among the logs",
-        {"dir": str(dest), "files": sorted(str(p.relative_to(dest)) for p in files)},
+        {
+            "dir": str(dest),
+            "files": sorted(str(p.relative_to(dest)) for p in files),
+            "clock_offset_s": offset[0] if offset else None,
+            "clock_uncertainty_s": offset[1] if offset else None,
+        },
     )
 
 
@@ -377,6 +385,7 @@ def _write_manifest(ctx: Context, hosts: Sequence[Host], results: Sequence[HostR
                 "log": f"{h.name}/{h.log_name}",
                 "ok": r.ok,
                 "error": r.error,
+                "clock_offset_s": r.data.get("clock_offset_s"),
             }
             for h, r in zip(hosts, results, strict=True)
         ],

@@ -22,42 +22,62 @@ class JsonlSink:
     """Appends JSON lines to a file; flushes at most every ``flush_interval_s``
     (by the injected clock) and on demand; ``sync()`` also fsyncs (ALARM, exit).
 
-    A SIGKILLed process loses nothing that was flushed: flushed data is in the
-    kernel's page cache, which survives the process.
+    Records wait in memory as whole lines and reach the file in one ``os.write`` per
+    flush, never split by a buffer boundary; so a SIGKILLed process leaves every
+    record written up to its last flush, and no torn last line (flushed data is in
+    the kernel's page cache, which survives the process).
     """
+
+    #: Flush early when this many bytes wait (bounds memory and the loss on a kill).
+    MAX_PENDING_BYTES = 256 * 1024
 
     def __init__(self, path: Path, clock: Callable[[], float], flush_interval_s: float = 1.0):
         path.parent.mkdir(parents=True, exist_ok=True)
         self.path = path
-        self._fh: IO[str] | None = open(path, "a", encoding="utf-8")
+        self._fd: int | None = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o666)
         self._clock = clock
         self._interval = flush_interval_s
         self._last_flush = clock()
+        self._pending: list[str] = []
+        self._pending_bytes = 0
 
     def write(self, record: MutableMapping[str, Any]) -> None:
-        if self._fh is None:
+        if self._fd is None:
             return
-        self._fh.write(json.dumps(record, separators=(",", ":"), default=_json_default))
-        self._fh.write("\n")
+        # One string per record: the newline is never separated from its record.
+        line = json.dumps(record, separators=(",", ":"), default=_json_default) + "\n"
+        self._pending.append(line)
+        self._pending_bytes += len(line)
         now = self._clock()
-        if now - self._last_flush >= self._interval:
-            self._fh.flush()
+        if (
+            now - self._last_flush >= self._interval
+            or self._pending_bytes >= self.MAX_PENDING_BYTES
+        ):
+            self.flush()
             self._last_flush = now
 
     def flush(self) -> None:
-        if self._fh is not None:
-            self._fh.flush()
+        """Hand the waiting lines to the kernel (one write; retried if short)."""
+        if self._fd is None or not self._pending:
+            return
+        data = memoryview("".join(self._pending).encode("utf-8"))
+        self._pending.clear()
+        self._pending_bytes = 0
+        while data:
+            data = data[os.write(self._fd, data) :]
 
     def sync(self) -> None:
-        if self._fh is not None:
-            self._fh.flush()
-            os.fsync(self._fh.fileno())
+        if self._fd is not None:
+            self.flush()
+            os.fsync(self._fd)
 
     def close(self) -> None:
-        if self._fh is not None:
-            self.sync()
-            self._fh.close()
-            self._fh = None
+        if self._fd is not None:
+            try:
+                self.sync()
+            finally:
+                os.close(self._fd)
+                self._fd = None
 
 
 def _json_default(obj: Any) -> Any:

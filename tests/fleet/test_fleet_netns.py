@@ -6,6 +6,7 @@ bridge; ``swarm-agent fleet`` runs in a base-station namespace.
 from __future__ import annotations
 
 import json
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -156,6 +157,21 @@ def test_fly_a_fleet_over_ssh(netns_lab: Lab, tmp_path: Path) -> None:
         assert r["accepted"]["flocam"] > most_one_sent, (uav, r)
     manifest = json.loads((out / "fleet.json").read_text())
     assert [h["uav"] for h in manifest["hosts"]] == [1, 2, 3]
+    assert all(abs(h["clock_offset_s"]) < 0.5 for h in manifest["hosts"]), manifest
+
+    # The collected folder makes a flight report: the simulator's outputs from the logs.
+    rep = subprocess.run(
+        [SWARM_AGENT, "report", str(out)], capture_output=True, text=True, timeout=60
+    )
+    assert rep.returncode == 0, rep.stdout + rep.stderr
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert [u["id"] for u in metrics["uavs"]] == [1, 2, 3]
+    assert metrics["all_reached"] is True
+    assert metrics["final_states"] == {"1": "DONE", "2": "DONE", "3": "DONE"}
+    # Parallel paths 20 m apart (GPS-based telemetry: allow some noise).
+    assert 17.0 < metrics["min_distance_m"] < 23.0, metrics
+    for name in ("trajectory.csv", "trajectories.png", "speed.png", "distance.png"):
+        assert (out / name).stat().st_size > 0
 
     rc, results = fleet(lab, "stop", str(path))
     assert rc == 0 and all(r["result"] == "not running" for r in results), results
