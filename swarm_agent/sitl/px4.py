@@ -127,7 +127,7 @@ def _param_type(build: Path, name: str) -> str | None:
     xml = build / "parameters.xml"
     if xml.is_file():
         text = xml.read_text(encoding="utf-8", errors="replace")
-        m = re.search(rf'<parameter\s+name="{name}"\s+type="(\w+)"', text)
+        m = re.search(rf'<parameter\s+name="{name}"[^>]*?\stype="(\w+)"', text)
         if m:
             return m.group(1).upper()
     js = build / "parameters.json"
@@ -148,6 +148,10 @@ def sih_home_env(build: Path, lat_deg: float, lon_deg: float, alt_amsl_m: float)
     else:  # INT32 in 1e-7 degrees (PX4 up to 1.16), also when the metadata is missing
         lat, lon = str(round(lat_deg * 1e7)), str(round(lon_deg * 1e7))
     return {"PX4_HOME_LAT": lat, "PX4_HOME_LON": lon, "PX4_HOME_ALT": f"{alt_amsl_m:.2f}"}
+
+
+#: A position older than this is not recorded (the instance died or the link is gone).
+STALE_POSITION_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -267,11 +271,14 @@ class MavlinkObserver:
         tel = TelemetryAsync(system)
         latest: dict[str, Any] = {}
 
+        loop = asyncio.get_running_loop()
+        heard: dict[str, float] = {}
+
         async def follow(name: str, stream: Any) -> None:
             async for item in stream():
                 latest[name] = item
+                heard[name] = loop.time()
 
-        loop = asyncio.get_running_loop()
         async with asyncio.TaskGroup() as tg:
             for name, stream in (
                 ("position", tel.subscribe_position),
@@ -284,7 +291,8 @@ class MavlinkObserver:
             while True:
                 await asyncio.sleep(self.period_s)
                 p = latest.get("position")
-                if p is None:
+                # A dead PX4 sends nothing more: record no stale, frozen position for it.
+                if p is None or loop.time() - heard["position"] > STALE_POSITION_S:
                     continue
                 n, e, d = self.origin.to_ned(
                     float(p.latitude_deg), float(p.longitude_deg), float(p.absolute_altitude_m)

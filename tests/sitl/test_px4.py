@@ -118,6 +118,13 @@ def test_sih_home_units_follow_the_build(tmp_path: Path) -> None:
     )
     env = sih_home_env(build, 50.685, 10.938, 510.0)
     assert env["PX4_HOME_LAT"] == "50.6850000" and env["PX4_HOME_LON"] == "10.9380000"
+    # PX4 main writes other attributes between name and type.
+    (build / "parameters.xml").write_text(
+        '<parameters><group name="SIH">'
+        '<parameter name="SIH_LOC_LAT0" default="47.397742" type="FLOAT"></parameter>'
+        "</group></parameters>"
+    )
+    assert sih_home_env(build, 50.685, 10.938, 510.0)["PX4_HOME_LAT"] == "50.6850000"
     (build / "parameters.xml").unlink()
     (build / "parameters.json").write_text(
         json.dumps({"parameters": [{"name": "SIH_LOC_LAT0", "type": "Int32"}]})
