@@ -14,6 +14,13 @@ extra, s), ``wind_mps = [north, east]`` (steady wind, m/s), ``gust_mps`` (gust
 amplitude, m/s), ``seed`` (run seed when ``--seed`` is not given) and ``origin``
 (the geodetic origin the simulated GPS and the wire format use).
 
+Fault injection (``[[fault]]`` tables, applied by ``swarm_agent.sim.faults``): each
+has a ``kind`` and that kind's fields, see the ``Fault*`` models below and
+``FAULT_KINDS``. Times: ``at_s`` counts from the mission start (the first UAV to
+enter FLYING); without ``at_s`` a fault acts from the beginning of the run.
+``duration_s`` (none: to the end) bounds it. ``uav`` is a UAV id; radio faults
+without ``uav`` act on every UAV's receiver.
+
 ``load_scenario`` validates and raises ``ConfigError`` naming the file, the UAV
 (``uav[2] (id 3).goals``) and the field. Things that are legal but probably not
 meant (UAVs starting inside each other's safety distance, flock members with
@@ -23,8 +30,10 @@ library, ``swarm_agent.core.params`` and ``swarm_agent.config``.
 
 from __future__ import annotations
 
+import difflib
 import itertools
 import math
+import re
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -93,6 +102,184 @@ class World(ConfigModel):
     """Geodetic origin of the NED frame (simulated GPS fixes and the wire format)."""
 
 
+Probability = Annotated[Number, Field(ge=0.0, le=1.0)]
+Seconds = Annotated[Number, Field(ge=0.0)]
+PositiveSeconds = Annotated[Number, Field(gt=0.0)]
+UavId = Annotated[Integer, Field(ge=1, le=MAX_UAV_ID)]
+
+
+class _Fault(ConfigModel):
+    """Fields every fault has."""
+
+    at_s: Seconds | None = None
+    """Start, s after the mission start; none: from the beginning of the run."""
+
+
+class _Windowed(_Fault):
+    duration_s: PositiveSeconds | None = None
+    """How long it lasts, s; none: to the end of the run."""
+
+
+class _RadioFault(_Windowed):
+    uav: UavId | None = None
+    """The UAV whose receiver suffers; none: every UAV."""
+
+
+class FaultLoss(_RadioFault):
+    """Every received frame copy is lost with probability ``p`` (on top of the world)."""
+
+    kind: Literal["loss"]
+    p: Probability
+
+
+class FaultBurst(_RadioFault):
+    """Gilbert-Elliott burst loss: a good and a bad state, switched per received frame."""
+
+    kind: Literal["burst"]
+    p_enter: Probability
+    """Good → bad transition probability per frame."""
+    p_exit: Annotated[Number, Field(gt=0.0, le=1.0)]
+    """Bad → good transition probability per frame (mean burst = 1/p_exit frames)."""
+    loss_bad: Probability = 1.0
+    """Loss probability in the bad state."""
+    loss_good: Probability = 0.0
+    """Loss probability in the good state."""
+
+
+class FaultLatency(_RadioFault):
+    """Each received frame is delayed by ``mean_s ± jitter_s`` (uniform, clipped at 0)."""
+
+    kind: Literal["latency"]
+    mean_s: Seconds
+    jitter_s: Seconds = 0.0
+
+
+class FaultDuplicate(_RadioFault):
+    """With probability ``p`` a received frame arrives twice (``delay_s`` apart)."""
+
+    kind: Literal["duplicate"]
+    p: Probability
+    delay_s: Seconds = 0.0
+
+
+class FaultReorder(_RadioFault):
+    """With probability ``p`` a received frame is held back ``delay_s`` (later ones overtake)."""
+
+    kind: Literal["reorder"]
+    p: Probability
+    delay_s: PositiveSeconds
+
+
+class FaultSilent(_Windowed):
+    """The UAV's transmitter goes quiet (frames vanish, the radio looks healthy)."""
+
+    kind: Literal["silent"]
+    uav: UavId
+    at_s: Seconds
+
+
+class FaultRadioDead(_Fault):
+    """The UAV's radio dies visibly (``healthy`` False: neither sends nor receives)."""
+
+    kind: Literal["radio_dead"]
+    uav: UavId
+    at_s: Seconds
+
+
+class FaultGpsGlitch(_Fault):
+    """The UAV's position estimate (telemetry and the autopilot's frame) jumps."""
+
+    kind: Literal["gps_glitch"]
+    uav: UavId
+    at_s: Seconds
+    jump_m: Annotated[Number, Field(gt=0.0)]
+    duration_s: PositiveSeconds = 3.0
+    bearing_deg: Number | None = None
+    """Direction of the jump (0 north, 90 east); none: drawn from the run's seed."""
+
+
+class FaultClockSkew(_Fault):
+    """The UAV's wall clock (wire timestamps, freshness checks) is off by ``offset_s``."""
+
+    kind: Literal["clock_skew"]
+    uav: UavId
+    offset_s: Number
+
+
+class FaultStaleTelemetry(_Windowed):
+    """Telemetry stops reaching the agent while the vehicle flies on."""
+
+    kind: Literal["stale_telemetry"]
+    uav: UavId
+    at_s: Seconds
+
+
+class FaultLinkDrop(_Fault):
+    """The flight-controller link is lost for good (``SimWorld.kill_link``)."""
+
+    kind: Literal["link_drop"]
+    uav: UavId
+    at_s: Seconds
+    failsafe: Literal["land", "hold"] = "land"
+    """What the autopilot does once offboard setpoints stop: PX4's offboard-loss
+    action (``COM_OBL_RC_ACT``) set to Land, or the simulator's plain HOLD."""
+
+
+class FaultTaskRaise(_Fault):
+    """One of the agent's coroutines raises: its vehicle calls fail with an exception."""
+
+    kind: Literal["task_raise"]
+    uav: UavId
+    at_s: Seconds
+    task: Literal["setpoints", "telemetry"] = "setpoints"
+
+
+class FaultStarve(_Windowed):
+    """The event loop is blocked ``block_s`` every ``every_s`` (a slow planner).
+
+    The simulator runs every agent on one loop, so all of them are starved.
+    """
+
+    kind: Literal["starve"]
+    block_s: PositiveSeconds
+    every_s: PositiveSeconds
+
+
+FaultSpec = Annotated[
+    FaultLoss
+    | FaultBurst
+    | FaultLatency
+    | FaultDuplicate
+    | FaultReorder
+    | FaultSilent
+    | FaultRadioDead
+    | FaultGpsGlitch
+    | FaultClockSkew
+    | FaultStaleTelemetry
+    | FaultLinkDrop
+    | FaultTaskRaise
+    | FaultStarve,
+    Field(discriminator="kind"),
+]
+"""One ``[[fault]]`` table."""
+
+FAULT_KINDS: tuple[str, ...] = (
+    "loss",
+    "burst",
+    "latency",
+    "duplicate",
+    "reorder",
+    "silent",
+    "radio_dead",
+    "gps_glitch",
+    "clock_skew",
+    "stale_telemetry",
+    "link_drop",
+    "task_raise",
+    "starve",
+)
+
+
 class UavSpec(BehaviourKeys):
     """One ``[[uav]]``: identity, start, goals, flock, behaviour overrides."""
 
@@ -120,6 +307,8 @@ class Scenario(ConfigModel):
     world: World = World()
     uav: Annotated[list[UavSpec], Field(min_length=1)]
     """The UAVs (``[[uav]]`` tables)."""
+    fault: list[FaultSpec] = Field(default_factory=list)
+    """Injected faults (``[[fault]]`` tables, ``swarm_agent.sim.faults``)."""
 
     _source: str = PrivateAttr(default="<scenario>")
     _warnings: list[str] = PrivateAttr(default_factory=list)
@@ -209,6 +398,17 @@ def _check_scenario(scenario: Scenario) -> tuple[list[Issue], list[str]]:
             )
         if math.dist(spec.start, spec.goals[0]) <= p.goal_tolerance_m:
             warnings.append(f"{_name(i, spec)}.goals[0]: is at the start already")
+    for k, fault in enumerate(scenario.fault):
+        target = getattr(fault, "uav", None)
+        if target is not None and target not in first:
+            issues.append(Issue(f"fault[{k}].uav", f"no UAV with id {target} in this scenario"))
+        if isinstance(fault, FaultStarve) and fault.block_s >= fault.every_s:
+            issues.append(
+                Issue(
+                    f"fault[{k}].block_s",
+                    f"must be < every_s = {show(fault.every_s)} (got {show(fault.block_s)})",
+                )
+            )
     if issues:
         return issues, warnings
     indexed = list(enumerate(scenario.uav))
@@ -237,14 +437,75 @@ def _check_scenario(scenario: Scenario) -> tuple[list[Issue], list[str]]:
     return issues, warnings
 
 
+def _check_fault_kinds(document: dict[str, Any], source: str) -> None:
+    """Name a missing or unknown ``kind`` precisely (pydantic's tag errors do not)."""
+    faults = document.get("fault")
+    if not isinstance(faults, list):
+        return
+    issues = []
+    for k, table in enumerate(faults):
+        if not isinstance(table, dict):
+            continue
+        kind = table.get("kind")
+        known = ", ".join(f'"{x}"' for x in FAULT_KINDS)
+        if kind is None:
+            issues.append(Issue(f"fault[{k}].kind", f"is required (one of {known})"))
+        elif kind not in FAULT_KINDS:
+            close = difflib.get_close_matches(str(kind), FAULT_KINDS, n=1, cutoff=0.6)
+            hint = f"; did you mean {close[0]!r}?" if close else f" (one of {known})"
+            issues.append(Issue(f"fault[{k}].kind", f"unknown fault kind {show(kind)}{hint}"))
+    if issues:
+        raise ConfigError(source, issues)
+
+
+_FAULT_MODELS: dict[str, type[ConfigModel]] = {
+    m.model_fields["kind"].annotation.__args__[0]: m  # type: ignore[union-attr]
+    for m in (
+        FaultLoss,
+        FaultBurst,
+        FaultLatency,
+        FaultDuplicate,
+        FaultReorder,
+        FaultSilent,
+        FaultRadioDead,
+        FaultGpsGlitch,
+        FaultClockSkew,
+        FaultStaleTelemetry,
+        FaultLinkDrop,
+        FaultTaskRaise,
+        FaultStarve,
+    )
+}
+_FAULT_FIELD = re.compile(r"^fault\[(\d+)\]\.([A-Za-z0-9_]+)$")
+
+
+def _fault_hint(issue: Issue, document: dict[str, Any]) -> Issue:
+    """An unknown key in a ``[[fault]]``: list the keys of that kind, not of all kinds."""
+    m = _FAULT_FIELD.match(issue.field)
+    if m is None or not issue.message.startswith("unknown key"):
+        return issue
+    k, key = int(m.group(1)), m.group(2)
+    try:
+        model = _FAULT_MODELS[document["fault"][k]["kind"]]
+    except (KeyError, IndexError, TypeError):
+        return issue
+    keys = sorted(set(model.model_fields) - {"kind"})
+    close = difflib.get_close_matches(key, keys, n=1, cutoff=0.6)
+    hint = f"did you mean {close[0]!r}? " if close else ""
+    kind = document["fault"][k]["kind"]
+    return Issue(issue.field, f"unknown key for kind {show(kind)} ({hint}keys: {', '.join(keys)})")
+
+
 def scenario_from_document(document: dict[str, Any], source: str) -> Scenario:
     """Validate a parsed scenario document."""
+    _check_fault_kinds(document, source)
     try:
         scenario = Scenario.model_validate(document)
     except ValidationError as exc:
-        raise from_validation_error(
-            source, exc, model=Scenario, label=_uav_label(document)
-        ) from None
+        error = from_validation_error(
+            source, exc, model=Scenario, label=_uav_label(document), drop=FAULT_KINDS
+        )
+        raise ConfigError(source, [_fault_hint(i, document) for i in error.issues]) from None
     issues, warnings = _check_scenario(scenario)
     if issues:
         raise ConfigError(source, issues)

@@ -19,6 +19,7 @@ from swarm_agent.core.mission import MissionState
 from swarm_agent.runtime.agent import Agent, AgentResult
 from swarm_agent.runtime.base_station import BASE_STATION_ID, BaseStation
 from swarm_agent.runtime.config import AgentConfig, LogSettings, SafetyLimits
+from swarm_agent.sim.faults import FaultPlan
 from swarm_agent.sim.metrics import UavOutcome, UavSpec, compute_metrics, write_metrics
 from swarm_agent.sim.models import VehicleLimits
 from swarm_agent.sim.trajectory import Trajectory, TrajectoryRecorder
@@ -93,6 +94,8 @@ async def simulate(
         **radio_timing,
     )
     keyring = _keyring(seed)
+    # Injected faults (scenario [[fault]] tables): wrappers of radio, vehicle and clock.
+    faults = FaultPlan(scenario.fault, seed, world=world, origin=origin)
 
     def wall() -> float:
         return SIM_EPOCH_S + loop.time()
@@ -109,7 +112,9 @@ async def simulate(
             safety=SafetyLimits(geofence_radius_m=10_000.0, max_altitude_m=p.altitude_m + 50.0),
             logging=LogSettings(dir=log_dir, console=False),
         )
-        agents.append(Agent(cfg, world.vehicle(k), world.radio(k), keyring, wall=wall))
+        vehicle = faults.vehicle(u.id, world.vehicle(k))
+        radio = faults.radio(u.id, world.radio(k))
+        agents.append(Agent(cfg, vehicle, radio, keyring, wall=faults.wall(u.id, wall)))
 
     uav_ids = [u.id for u in uavs]
     recorder = TrajectoryRecorder(uav_ids, extra_columns=("speed_mps",), period_s=1.0 / sample_hz)
@@ -148,6 +153,7 @@ async def simulate(
         world_task = tg.create_task(world.run(), name="world")
         tasks = [tg.create_task(a.run(), name=f"agent{a.cfg.uav_id}") for a in agents]
         start_task = tg.create_task(starter(), name="base-start")
+        fault_task = tg.create_task(faults.run(agents), name="faults")
         _, pending = await asyncio.wait(tasks, timeout=scenario.duration_limit_s)
         if pending:
             timed_out = True
@@ -157,7 +163,9 @@ async def simulate(
             _, still = await asyncio.wait(pending, timeout=SHUTDOWN_GRACE_S)
             for t in still:
                 t.cancel()
+        await faults.settle(SHUTDOWN_GRACE_S)
         start_task.cancel()
+        fault_task.cancel()
         world_task.cancel()
     with contextlib.suppress(Exception):
         await base.radio.close()
@@ -182,6 +190,8 @@ async def simulate(
         "lost": world.medium_stats.lost,
         "rejected": _sum_counts(r.radio_stats.get("rejected", {}) for r in results),
     }
+    if scenario.fault:
+        metrics["faults"] = faults.report(traj, uav_specs, outcomes)
     metrics["simulated_s"] = round(float(traj.t_s[-1]) if len(traj.t_s) else 0.0, 3)
     return SimRun(scenario, seed, traj, results, metrics, timed_out)
 
