@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+from pathlib import Path
 from typing import Any
 
 from swarm_agent.cli import UsageError
@@ -62,6 +63,8 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--seed-base must be ≥ 0, got {args.seed_base}")
     if args.jobs is not None and args.jobs < 1:
         raise UsageError(f"--jobs must be ≥ 1, got {args.jobs}")
+    if Path(args.out).exists() and not Path(args.out).is_dir():
+        raise UsageError(f"--out {args.out}: exists and is not a directory")
     if args.figures and not args.keep_runs:
         raise UsageError("--figures needs --keep-runs (figures are written per run)")
     try:

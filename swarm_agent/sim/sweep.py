@@ -257,6 +257,12 @@ def _load_toml(path: Path, what: str) -> dict[str, Any]:
             return tomllib.load(fh)
     except FileNotFoundError:
         raise GridError(f"{what} {path}: file not found") from None
+    except IsADirectoryError:
+        raise GridError(f"{what} {path}: is a directory, not a file") from None
+    except OSError as exc:
+        raise GridError(f"{what} {path}: cannot read: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise GridError(f"{what} {path}: not a UTF-8 text file") from None
     except tomllib.TOMLDecodeError as exc:
         raise GridError(f"{what} {path}: invalid TOML: {exc}") from None
 
@@ -325,6 +331,14 @@ def _make_setup(
 ) -> Setup:
     data = _load_toml(scenario_path, f"{where}: scenario")
     effective = _apply_overrides(data, overrides)
+    # Validate the scenario as it will run, so that a bad one stops the sweep before it starts.
+    from swarm_agent.config.errors import ConfigError
+    from swarm_agent.config.scenario import load_scenario_text
+
+    try:
+        load_scenario_text(toml_dumps(effective), str(scenario_path))
+    except ConfigError as exc:
+        raise GridError(f"{where}: {exc}") from None
     facts, n_uavs, has_flocks = _scenario_facts(effective, f"{where}: scenario {scenario_path}")
     setup_name = name if name is not None else scenario_path.stem
     if not _NAME_RE.match(setup_name):

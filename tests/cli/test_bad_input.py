@@ -6,7 +6,6 @@ stderr naming what is wrong, no traceback, and nothing started or written."""
 from __future__ import annotations
 
 import importlib.util
-import shutil
 from pathlib import Path
 
 import pytest
@@ -201,41 +200,24 @@ CASES: list[tuple[list[str], str, list[str]]] = [
     (["demo", "--seed", "x"], "invalid int value", ["out"]),
     (["frobnicate"], "invalid choice: 'frobnicate'", []),
     ([], "VERB", []),
-]
-
-# Bad input that currently escapes as a traceback (exit 1) or starts the runs anyway:
-# bugs in files this suite does not own, kept here so they turn green once fixed.
-KNOWN_BUGS: list[tuple[list[str], str, list[str], str]] = [
-    (
-        ["sweep", "adir", "--out", "o"],
-        "adir",
-        ["o"],
-        "sim/sweep.py _load_toml: IsADirectoryError escapes",
-    ),
-    (
-        ["sweep", QUICK, "--out", "afile"],
-        "afile",
-        [],
-        "sim/sweep.py run_sweep: --out naming a file raises FileExistsError",
-    ),
+    # Sweep grids: a directory, a non-UTF-8 file or a bad scenario named by a grid, and
+    # --out naming a file, are refused before any run starts.
+    (["sweep", "adir", "--out", "o"], "adir", ["o"]),
+    (["sweep", QUICK, "--out", "afile"], "afile", []),
     (
         ["sweep", "grid_bad_scenario.toml", "--out", "o", "--jobs", "1", "--no-progress"],
         "unknown fault kind",
         ["o"],
-        "load_grid does not validate the scenarios: the sweep starts, every run fails, "
-        "then figures.render_summary raises IndexError",
     ),
     (
         ["sweep", "grid_dir_scenario.toml", "--out", "o", "--jobs", "1", "--no-progress"],
         "adir",
         ["o"],
-        "sim/sweep.py _load_toml: IsADirectoryError escapes",
     ),
     (
         ["sweep", "grid_binary_scenario.toml", "--out", "o", "--jobs", "1", "--no-progress"],
         "UTF-8",
         ["o"],
-        "sim/sweep.py _load_toml: UnicodeDecodeError escapes",
     ),
 ]
 
@@ -276,25 +258,6 @@ def test_bad_input_exits_2_with_a_message(
     capsys: pytest.CaptureFixture[str],
 ) -> None:
     _check(here, argv, expected, absent, capsys)
-
-
-@pytest.mark.parametrize(
-    ("argv", "expected", "absent", "bug"), KNOWN_BUGS, ids=[" ".join(c[0]) for c in KNOWN_BUGS]
-)
-def test_known_bad_input_bugs(
-    here: Path,
-    argv: list[str],
-    expected: str,
-    absent: list[str],
-    bug: str,
-    capsys: pytest.CaptureFixture[str],
-) -> None:
-    try:
-        _check(here, argv, expected, absent, capsys)
-    except (AssertionError, Exception) as exc:
-        shutil.rmtree(here / "o", ignore_errors=True)
-        pytest.xfail(f"{bug} ({type(exc).__name__})")
-    pytest.fail(f"fixed? {bug}: move this case to CASES")
 
 
 def test_every_verb_has_a_bad_input_case() -> None:
