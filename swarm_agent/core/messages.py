@@ -35,6 +35,7 @@ Senders therefore need strictly increasing timestamps; use ``next_timestamp``.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import hmac
 import math
@@ -231,7 +232,7 @@ class Keyring:
     rotated: receivers accept all of them, senders use ``send_key_id``.
     """
 
-    __slots__ = ("_keys", "_send_key_id")
+    __slots__ = ("_hash", "_keys", "_send_key_id")
 
     def __init__(self, keys: Mapping[int, bytes], send_key_id: int | None = None) -> None:
         if not keys:
@@ -250,6 +251,7 @@ class Keyring:
             raise ValueError(f"send key id {send_key_id} is not in the keyring {sorted(checked)}")
         self._keys: Mapping[int, bytes] = MappingProxyType(checked)
         self._send_key_id = send_key_id
+        self._hash = hash((tuple(sorted(checked.items())), send_key_id))
 
     @property
     def keys(self) -> Mapping[int, bytes]:
@@ -293,7 +295,7 @@ class Keyring:
         return dict(self._keys) == dict(other._keys) and self._send_key_id == other._send_key_id
 
     def __hash__(self) -> int:
-        return hash((tuple(sorted(self._keys.items())), self._send_key_id))
+        return self._hash
 
     def __repr__(self) -> str:
         # Never print key material.
@@ -315,8 +317,16 @@ def _e7(deg: float) -> int:
     return round(deg * _E7)
 
 
+@functools.lru_cache(maxsize=64)
+def _mac_template(key: bytes) -> hmac.HMAC:
+    # The key schedule (inner and outer pads) done once per key; copies are cheap.
+    return hmac.new(key, digestmod=hashlib.sha256)
+
+
 def _tag(key: bytes, data: bytes) -> bytes:
-    return hmac.new(key, data, hashlib.sha256).digest()[:TAG_BYTES]
+    mac = _mac_template(key).copy()
+    mac.update(data)
+    return mac.digest()[:TAG_BYTES]
 
 
 def _payload(msg: Message) -> bytes:
@@ -454,36 +464,12 @@ class FrameVerifier:
         """The authenticated message in ``frame``, or why it was rejected."""
         if not math.isfinite(now_wall_s):
             raise ValueError(f"now_wall_s must be finite, got {now_wall_s}")
-        n = len(frame)
-        if n < HEADER_BYTES:
-            return self._reject("truncated", None, f"{n} bytes, header needs {HEADER_BYTES}")
-        magic, version, type_byte, key_id, sender, message_id, ts_raw = _HEADER.unpack_from(frame)
-        if magic != MAGIC:
-            return self._reject("bad_magic", None, f"magic {magic:#04x}")
-        if version != VERSION:
-            return self._reject("bad_version", sender, f"version {version}")
-        if type_byte not in MsgType._value2member_map_:
-            return self._reject("bad_type", sender, f"type {type_byte}")
-        mtype = MsgType(type_byte)
-        expected = FRAME_BYTES[mtype]
-        if n < expected:
-            return self._reject("truncated", sender, f"{n} bytes, {mtype.name} needs {expected}")
-        if n > expected:
-            return self._reject("bad_length", sender, f"{n} bytes, {mtype.name} has {expected}")
-        key = self.keyring.key(key_id)
-        if key is None:
-            return self._reject("unknown_key", sender, f"key id {key_id}")
-        body = bytes(frame[: expected - TAG_BYTES])
-        if not hmac.compare_digest(_tag(key, body), bytes(frame[expected - TAG_BYTES :])):
-            return self._reject("bad_tag", sender)
-        ts_units = int.from_bytes(ts_raw, "little")
-        timestamp_s = EPOCH_UNIX_S + ts_units / TIMESTAMP_UNITS_PER_S
-        try:
-            decoded = _decode_payload(mtype, sender, message_id, timestamp_s, body[HEADER_BYTES:])
-        except ValueError as exc:  # a value the dataclass refuses, e.g. altitude −2^31 cm
-            decoded = str(exc)
-        if isinstance(decoded, str):
-            return self._reject("bad_value", sender, decoded)
+        opened = _open_frame(self.keyring, bytes(frame))
+        if isinstance(opened, Rejected):
+            self.counts[opened.reason] = self.counts.get(opened.reason, 0) + 1
+            return opened
+        decoded, mtype, ts_units = opened
+        sender, timestamp_s = decoded.sender_id, decoded.timestamp_s
         if timestamp_s < now_wall_s - self.stale_s:
             return self._reject("stale", sender, f"{now_wall_s - timestamp_s:.3f} s old")
         if timestamp_s > now_wall_s + self.future_s:
@@ -494,6 +480,47 @@ class FrameVerifier:
         self._last_ts[(sender, mtype)] = ts_units
         self.accepted += 1
         return decoded
+
+
+@functools.lru_cache(maxsize=1024)
+def _open_frame(keyring: Keyring, frame: bytes) -> tuple[Message, MsgType, int] | Rejected:
+    """Parse and authenticate ``frame``: ``(message, type, wire timestamp)`` or why not.
+
+    A pure function of its arguments, so it is memoised: in the simulator every
+    receiver of a broadcast opens the very same bytes. The stateful checks (age,
+    replay) stay in ``FrameVerifier.accept``.
+    """
+    n = len(frame)
+    if n < HEADER_BYTES:
+        return Rejected("truncated", None, f"{n} bytes, header needs {HEADER_BYTES}")
+    magic, version, type_byte, key_id, sender, message_id, ts_raw = _HEADER.unpack_from(frame)
+    if magic != MAGIC:
+        return Rejected("bad_magic", None, f"magic {magic:#04x}")
+    if version != VERSION:
+        return Rejected("bad_version", sender, f"version {version}")
+    if type_byte not in MsgType._value2member_map_:
+        return Rejected("bad_type", sender, f"type {type_byte}")
+    mtype = MsgType(type_byte)
+    expected = FRAME_BYTES[mtype]
+    if n < expected:
+        return Rejected("truncated", sender, f"{n} bytes, {mtype.name} needs {expected}")
+    if n > expected:
+        return Rejected("bad_length", sender, f"{n} bytes, {mtype.name} has {expected}")
+    key = keyring.key(key_id)
+    if key is None:
+        return Rejected("unknown_key", sender, f"key id {key_id}")
+    body = frame[: expected - TAG_BYTES]
+    if not hmac.compare_digest(_tag(key, body), frame[expected - TAG_BYTES :]):
+        return Rejected("bad_tag", sender)
+    ts_units = int.from_bytes(ts_raw, "little")
+    timestamp_s = EPOCH_UNIX_S + ts_units / TIMESTAMP_UNITS_PER_S
+    try:
+        decoded = _decode_payload(mtype, sender, message_id, timestamp_s, body[HEADER_BYTES:])
+    except ValueError as exc:  # a value the dataclass refuses, e.g. altitude −2^31 cm
+        decoded = str(exc)
+    if isinstance(decoded, str):
+        return Rejected("bad_value", sender, decoded)
+    return decoded, mtype, ts_units
 
 
 # --- key files ------------------------------------------------------------------

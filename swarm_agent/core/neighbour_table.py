@@ -5,11 +5,18 @@ the planner uses. Pure (``now`` is passed in). Imports ``core`` only.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterator
 
 from swarm_agent.core.geo import Origin
 from swarm_agent.core.messages import Flocam
-from swarm_agent.core.neighbours import NeighbourEstimate, NeighbourState, OwnState, estimate
+from swarm_agent.core.neighbours import (
+    NeighbourEstimate,
+    NeighbourState,
+    OwnState,
+    Vec3,
+    estimate,
+)
 
 _SERIAL_BITS = 32
 _HALF = 1 << (_SERIAL_BITS - 1)
@@ -108,10 +115,10 @@ def neighbour_state_from_flocam(
     Velocity and acceleration are used as sent: NED axes of two origins a few km apart
     differ by well under a milliradian.
     """
-    north, east, down = origin.to_ned(msg.lat_deg, msg.lon_deg, msg.alt_amsl_m)
+    north, east, down = _to_ned(origin, msg.lat_deg, msg.lon_deg, msg.alt_amsl_m)
     goal: tuple[float, float] | None = None
     if msg.goal_lat_deg is not None and msg.goal_lon_deg is not None:
-        gn, ge, _ = origin.to_ned(msg.goal_lat_deg, msg.goal_lon_deg, msg.alt_amsl_m)
+        gn, ge, _ = _to_ned(origin, msg.goal_lat_deg, msg.goal_lon_deg, msg.alt_amsl_m)
         goal = (gn, ge)
     vn, ve, _vd = msg.velocity_ned
     an, ae, _ad = msg.accel_ned
@@ -130,3 +137,9 @@ def neighbour_state_from_flocam(
         gps_hacc_m=msg.gps_hacc_m,
         mission_state=msg.mission_state,
     )
+
+
+@functools.lru_cache(maxsize=1024)
+def _to_ned(origin: Origin, lat_deg: float, lon_deg: float, alt_amsl_m: float) -> Vec3:
+    # Memoised: in the simulator every receiver of a frame converts the same point.
+    return origin.to_ned(lat_deg, lon_deg, alt_amsl_m)

@@ -79,7 +79,7 @@ class Agent:
         self.decision: Decision | None = None
         self.setpoint_ned: Vec3 | None = None
         self.setpoint_speed_mps: float = config.params.max_speed_mps
-        self.streaming = False
+        self._streaming = asyncio.Event()
         self.counters: dict[str, int] = {}
         self._changed: asyncio.Event | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -92,8 +92,22 @@ class Agent:
         self._offboard_on = False
         self._mode_grace_s = 0.0
         self._last_ts: float | None = None
+        # The current goal and its geodetic position (the wire carries the latter).
+        self._goal_geodetic: tuple[tuple[float, float], tuple[float, float, float]] | None = None
 
     # ----------------------------------------------------------------- helpers
+    @property
+    def streaming(self) -> bool:
+        """Whether the setpoint stream is on (``_setpoints`` sleeps on it otherwise)."""
+        return self._streaming.is_set()
+
+    @streaming.setter
+    def streaming(self, on: bool) -> None:
+        if on:
+            self._streaming.set()
+        else:
+            self._streaming.clear()
+
     def _state_name(self) -> str:
         return self.mission.state.name
 
@@ -394,7 +408,10 @@ class Agent:
 
     def _flocam(self, t: Telemetry) -> msg.Flocam:
         goal = self.mission.current_goal
-        glat, glon, _ = self.cfg.origin.to_geodetic(goal[0], goal[1], -self.params.altitude_m)
+        if self._goal_geodetic is None or self._goal_geodetic[0] != goal:
+            geo = self.cfg.origin.to_geodetic(goal[0], goal[1], -self.params.altitude_m)
+            self._goal_geodetic = (goal, geo)
+        glat, glon, _ = self._goal_geodetic[1]
         self._last_ts = msg.next_timestamp(self._last_ts, self.wall())
         return msg.Flocam(
             sender_id=self.cfg.uav_id,
@@ -455,8 +472,15 @@ class Agent:
 
     async def _planner(self) -> None:
         S = MissionState
+        period = self.params.planner_period_s
+        start = self.now()
         while True:
-            await asyncio.sleep(self.params.planner_period_s)
+            if self.mission.state is S.FLYING:
+                await asyncio.sleep(period)
+            else:
+                # Nothing to plan: sleep until FLYING, then resume in phase.
+                await self._wait_state(lambda s: s is S.FLYING)
+                await self._next_tick(start, period)
             if self.mission.state is not S.FLYING or self.telem is None:
                 continue
             self._plan_once()
@@ -484,10 +508,23 @@ class Agent:
 
     async def _setpoints(self) -> None:
         period = 1.0 / self.cfg.setpoint_hz
+        start = self.now()
         while True:
-            if self.streaming and self.setpoint_ned is not None:
+            if not self.streaming:
+                # Stream off: sleep until it is switched on, then resume in phase.
+                await self._streaming.wait()
+                await self._next_tick(start, period)
+                if not self.streaming:
+                    continue
+            if self.setpoint_ned is not None:
                 await self.vehicle.set_position_setpoint(self.setpoint_ned, self.setpoint_speed_mps)
             await asyncio.sleep(period)
+
+    async def _next_tick(self, start: float, period: float) -> None:
+        """Sleep until the next instant ``start + k·period`` (k whole), so that a periodic
+        loop that slept through idle ticks resumes on the grid it had been ticking on."""
+        now = self.now()
+        await asyncio.sleep(start + math.ceil((now - start) / period) * period - now)
 
     async def _supervisor(self) -> None:
         S, lim = MissionState, self.cfg.safety

@@ -36,6 +36,13 @@ class Mode(IntEnum):
     """Descending where it is; becomes GROUND once the touch-down is detected."""
 
 
+#: Height above its ground from which a vehicle counts as in the air, m.
+IN_AIR_M = 0.05
+
+#: Up to this many vehicles a model steps them one by one in plain floats (a few µs
+#: each); beyond, all at once in numpy arrays (≈150 array operations whatever N).
+SCALAR_MAX_VEHICLES = 12
+
 # Plain ints for the hot path (IntEnum attribute access is slow).
 _GROUND, _TAKEOFF, _POSITION, _HOLD, _LAND = (int(m) for m in Mode)
 
@@ -144,6 +151,40 @@ def stopping_distance_from(
     d = t1 * (s - t1 * (0.5 * b + jerk * t1 / 6.0)) + (s1 * s1 - s2 * s2) / (2.0 * p)
     d += p2 * p * inv_2j * inv_2j * (2.0 / 3.0)
     return np.asarray(np.where(speed > 0.0, np.maximum(d, 0.0), 0.0))
+
+
+def _braking_speed_1(dist: float, accel: float, jerk: float) -> tuple[float, float]:
+    """``braking_speed`` for one vehicle, in plain floats."""
+    d = max(dist, 1e-12)
+    v_r = accel * accel / (2.0 * jerk)
+    d_r = v_r * accel / (3.0 * jerk)
+    if d <= d_r:
+        tau = math.cbrt(6.0 * d / jerk)
+        return 0.5 * jerk * tau * tau, 2.0 / tau
+    v_held = math.sqrt(v_r * v_r + 2.0 * accel * max(d - d_r, 0.0))
+    return v_held, accel / max(v_held, 1e-12)
+
+
+def _stopping_distance_from_1(speed: float, accel_along: float, accel: float, jerk: float) -> float:
+    """``stopping_distance_from`` for one vehicle, in plain floats."""
+    if not speed > 0.0:
+        return 0.0
+    s = speed
+    b = min(-accel_along, accel)
+    b2 = b * b
+    inv_2j = 0.5 / jerk
+    if s >= (2.0 * accel * accel - b2) * inv_2j:
+        p = accel
+    else:
+        p = math.sqrt(max(jerk * s + 0.5 * b2, 0.0))
+    p = max(p, b, 1e-9)
+    p2 = p * p
+    t1 = (p - b) / jerk
+    s1 = s - (p2 - b2) * inv_2j
+    s2 = p2 * inv_2j
+    d = t1 * (s - t1 * (0.5 * b + jerk * t1 / 6.0)) + (s1 * s1 - s2 * s2) / (2.0 * p)
+    d += p2 * p * inv_2j * inv_2j * (2.0 / 3.0)
+    return max(d, 0.0)
 
 
 def _limit_norm(vec: FloatArray, limit: FloatArray) -> FloatArray:
@@ -265,6 +306,27 @@ class VehicleArrayModel:
         self.land_detect_s = col("land_detect_s")
         self.j_plan = self.jerk * self.JERK_MARGIN
         self.j_stop = self.jerk * self.STOP_JERK_MARGIN
+        # The limits per vehicle as plain floats, for the row-by-row step.
+        self._limit_rows: list[tuple[float, ...]] = list(
+            zip(
+                *(
+                    getattr(self, name).tolist()
+                    for name in (
+                        "a_max",
+                        "jerk",
+                        "j_plan",
+                        "j_stop",
+                        "peak_speed",
+                        "climb",
+                        "descent",
+                        "a_z_max",
+                        "takeoff_speed",
+                        "land_speed",
+                    )
+                ),
+                strict=True,
+            )
+        )
 
         self.wind = np.array(wind_ne_mps, dtype=np.float64)
         self.gust_std = gust_std_mps
@@ -375,7 +437,11 @@ class VehicleArrayModel:
 
     def in_air(self) -> BoolArray:
         """Vehicles more than 5 cm above their ground."""
-        return np.asarray(self.ground_d - self.pos[:, 2] > 0.05)
+        return np.asarray(self.ground_d - self.pos[:, 2] > IN_AIR_M)
+
+    def in_air_at(self, i: int) -> bool:
+        """``in_air()[i]``, without computing every row."""
+        return bool(self.ground_d[i] - self.pos[i, 2] > IN_AIR_M)
 
     # -- stepping --------------------------------------------------------------------
     def _stop_point(self, idx: npt.NDArray[np.intp]) -> FloatArray:
@@ -441,6 +507,34 @@ class VehicleArrayModel:
         airborne: BoolArray,
         counts: npt.NDArray[np.intp],
     ) -> None:
+        if self.n <= SCALAR_MAX_VEHICLES:
+            self._move_rows(dt, position, takeoff, airborne)
+        else:
+            self._move_arrays(dt, position, takeoff, airborne, counts)
+        self._after_move(dt, takeoff, airborne, counts)
+
+    def _disturbance(self, dt: float, airborne: BoolArray) -> FloatArray | None:
+        """Advance gusts and the disturbance observer; the disturbance acceleration
+        (N, 2), or None without wind and gusts."""
+        if not (self.gust_std > 0 or self.wind.any()):
+            return None
+        if self.gust_std > 0:
+            phi = math.exp(-dt / self.gust_tau)
+            noise = self.rng.standard_normal((self.n, 2))
+            self.gust = self.gust * phi + noise * (self.gust_std * math.sqrt(1.0 - phi * phi))
+        dist_acc = np.where(airborne[:, None], self.drag * (self.wind + self.gust), 0.0)
+        self.dist_est += (dist_acc - self.dist_est) * min(1.0, dt / self.observer_tau)
+        return np.asarray(dist_acc)
+
+    def _move_arrays(
+        self,
+        dt: float,
+        position: BoolArray,
+        takeoff: BoolArray,
+        airborne: BoolArray,
+        counts: npt.NDArray[np.intp],
+    ) -> None:
+        """The controllers and the integration, for all vehicles at once."""
         # Every row is computed (cheaper than gathering), rows on the ground are
         # zeroed at the end.
         mode = self.mode
@@ -491,15 +585,7 @@ class VehicleArrayModel:
         ax = acc[:, 0] + dax * scale
         ay = acc[:, 1] + day * scale
 
-        # -- disturbance ------------------------------------------------------------
-        dist_acc: FloatArray | None = None
-        if self.gust_std > 0 or self.wind.any():
-            if self.gust_std > 0:
-                phi = math.exp(-dt / self.gust_tau)
-                noise = self.rng.standard_normal((self.n, 2))
-                self.gust = self.gust * phi + noise * (self.gust_std * math.sqrt(1.0 - phi * phi))
-            dist_acc = np.where(airborne[:, None], self.drag * (self.wind + self.gust), 0.0)
-            self.dist_est += (dist_acc - self.dist_est) * min(1.0, dt / self.observer_tau)
+        dist_acc = self._disturbance(dt, airborne)
 
         # -- vertical ---------------------------------------------------------------
         land = mode == _LAND
@@ -531,13 +617,110 @@ class VehicleArrayModel:
         self.vel = new_vel
         self.pos = new_pos
 
-        # Ground contact: nothing sinks below its ground.
-        below = new_pos[:, 2] >= self.ground_d
+    def _move_rows(
+        self, dt: float, position: BoolArray, takeoff: BoolArray, airborne: BoolArray
+    ) -> None:
+        """``_move_arrays`` vehicle by vehicle in plain floats: the same control laws,
+        cheaper for a few vehicles than ~150 array operations. (Equal to rounding:
+        ``math.hypot`` and ``math.cbrt`` may differ from numpy's in the last bit.)"""
+        pos, vel, acc = self.pos.tolist(), self.vel.tolist(), self.acc.tolist()
+        off = self.est_offset.tolist()
+        dist_est = self.dist_est.tolist()
+        lim = self._limit_rows
+        k_p, k_v, k_z, k_vz = self.K_P, self.K_V, self.K_Z, self.K_VZ
+        flying = airborne.tolist()
+        in_position = position.tolist()
+        taking_off = takeoff.tolist()
+        modes = self.mode.tolist()
+        new_acc = [[0.0, 0.0, 0.0] for _ in range(self.n)]
+        for i in range(self.n):
+            if not flying[i]:
+                continue
+            a_max, jerk, j_plan, j_stop, peak, climb, descent, a_z_max, tko_speed, land_speed = lim[
+                i
+            ]
+            p, v, a, o, de = pos[i], vel[i], acc[i], off[i], dist_est[i]
+            if in_position[i]:
+                target = self.cmd_setpoint[i].tolist()
+                speed_lim = min(float(self.cmd_speed[i]), peak)
+            else:
+                target = self.hold_point[i].tolist()
+                speed_lim = 2.0
+            est_x, est_y, est_z = p[0] + o[0], p[1] + o[1], p[2] + o[2]
+
+            # -- horizontal (see _move_arrays) ------------------------------------------
+            ex = target[0] - est_x
+            ey = target[1] - est_y
+            dist = math.hypot(ex, ey)
+            inv = 1.0 / max(dist, 1e-9)
+            ux = ex * inv
+            uy = ey * inv
+            vx, vy = v[0], v[1]
+            s_close = vx * ux + vy * uy
+            a_close = (a[0] + de[0]) * ux + (a[1] + de[1]) * uy
+            v_curve, slope = _braking_speed_1(dist, a_max, j_plan)
+            if k_p * dist < v_curve:
+                v_curve, slope = k_p * dist, k_p
+            d_stop = _stopping_distance_from_1(s_close, a_close, a_max, j_stop)
+            ramping = d_stop >= dist and 0.0 < s_close < v_curve
+            if ramping:
+                v_des, ff = s_close, -a_max
+            else:
+                v_des = min(v_curve, speed_lim)
+                ff = -slope * max(s_close, 0.0) if v_curve < speed_lim else 0.0
+            evx = ux * v_des - vx
+            evy = uy * v_des - vy
+            ev = math.hypot(evx, evy)
+            gain = min(math.sqrt(2.0 * j_plan / max(ev, 1e-12)), k_v)
+            cx = ux * ff + evx * gain - de[0]
+            cy = uy * ff + evy * gain - de[1]
+            scale = min(1.0, a_max / max(math.hypot(cx, cy), 1e-12))
+            dax = cx * scale - a[0]
+            day = cy * scale - a[1]
+            scale = min(1.0, jerk * dt / max(math.hypot(dax, day), 1e-12))
+
+            # -- vertical -------------------------------------------------------------
+            if modes[i] == _LAND:
+                vz_des = land_speed
+            else:
+                up_lim = tko_speed if taking_off[i] else climb
+                vz_des = min(max(k_z * (target[2] - est_z), -up_lim), descent)
+            az = min(max(k_vz * (vz_des - v[2]), -a_z_max), a_z_max)
+            new_acc[i] = [a[0] + dax * scale, a[1] + day * scale, az]
+
+        dist_acc = self._disturbance(dt, airborne)
+        gusts = dist_acc.tolist() if dist_acc is not None else None
+        new_vel = []
+        new_pos = []
+        for i in range(self.n):
+            a, v, p = new_acc[i], vel[i], pos[i]
+            if flying[i]:
+                nv = [v[0] + a[0] * dt, v[1] + a[1] * dt, v[2] + a[2] * dt]
+                if gusts is not None:
+                    nv[0] += gusts[i][0] * dt
+                    nv[1] += gusts[i][1] * dt
+            else:
+                nv = [0.0, 0.0, 0.0]
+            new_vel.append(nv)
+            new_pos.append([p[0] + nv[0] * dt, p[1] + nv[1] * dt, p[2] + nv[2] * dt])
+        self.acc = np.array(new_acc)
+        self.vel = np.array(new_vel)
+        self.pos = np.array(new_pos)
+
+    def _after_move(
+        self, dt: float, takeoff: BoolArray, airborne: BoolArray, counts: npt.NDArray[np.intp]
+    ) -> None:
+        """Ground contact, touch-down detection and the end of a take-off."""
+        mode = self.mode
+        new_pos, new_vel, new_acc = self.pos, self.vel, self.acc
+        # Ground contact: nothing sinks below its ground (rows on the ground are there).
+        below = (new_pos[:, 2] >= self.ground_d) & airborne
         if below.any():
             new_pos[below, 2] = self.ground_d[below]
             new_vel[below, 2] = np.minimum(new_vel[below, 2], 0.0)
             new_acc[below, 2] = np.minimum(new_acc[below, 2], 0.0)
         if counts[_LAND]:
+            land = mode == _LAND
             touching = land & below
             self.mode_timer[land & ~below] = 0.0
             self.mode_timer[touching] += dt
@@ -630,9 +813,10 @@ class GpsArrayModel:
         self.fix_pos = np.zeros((n, 3))
         self.fix_vel = np.zeros((n, 3))
         self.fix_count = np.zeros(n, dtype=np.int64)
+        # 1σ of the position error per receiver and axis (N, E, D).
+        self._sigma = np.stack([self.sigma_axis, self.sigma_axis, self.sigma_vert], axis=1)
         # Start the error in its stationary distribution, so statistics hold from t = 0.
-        sig = np.stack([self.sigma_axis, self.sigma_axis, self.sigma_vert], axis=1)
-        self.err = rng.standard_normal((n, 3)) * sig
+        self.err = rng.standard_normal((n, 3)) * self._sigma
         self.err_time = np.zeros(n)
         self.offset = self.err.copy()
         # Independent phases: the first fix of each receiver comes somewhere in one interval.
@@ -641,7 +825,7 @@ class GpsArrayModel:
     def _intervals(self, k: int) -> FloatArray:
         p = self.params
         draw = self.rng.normal(p.interval_mean_s, p.interval_std_s, k)
-        return np.asarray(np.clip(draw, p.interval_min_s, p.interval_max_s))
+        return np.minimum(np.maximum(draw, p.interval_min_s), p.interval_max_s)
 
     def step(self, dt: float, true_pos: FloatArray, true_vel: FloatArray) -> BoolArray:
         """Advance by ``dt`` to the new true states; returns which receivers got a fix."""
@@ -658,14 +842,12 @@ class GpsArrayModel:
             return np.ones(self.n, dtype=np.bool_)
         self.offset += (self.err - self.offset) * min(1.0, dt / self.params.ekf_tau_s)
         due = self.next_fix <= t
-        idx = np.flatnonzero(due)
+        idx = due.nonzero()[0]
         if idx.size:
             k = idx.size
             age = t - self.err_time[idx]
             phi = np.exp(-age / self.params.error_tau_s)[:, None]
-            sig = np.stack(
-                [self.sigma_axis[idx], self.sigma_axis[idx], self.sigma_vert[idx]], axis=1
-            )
+            sig = self._sigma[idx]
             self.err[idx] = self.err[idx] * phi + self.rng.standard_normal((k, 3)) * sig * np.sqrt(
                 1.0 - phi * phi
             )

@@ -104,6 +104,57 @@ class MediumStats:
     """Frame copies the loss model dropped on the way to an open receiver."""
 
 
+class NedToGeodetic:
+    """``pymap3d.ned2geodetic`` for arrays of points around one fixed origin, without
+    its per-call set-up and its checks for points on the polar axis.
+
+    The same formulas in the same order as pymap3d 3.x (``enu2ecef``, then You's
+    closed-form ``ecef2geodetic``), so the results are identical, at a fifth of the
+    cost for a few vehicles. Origins within a degree of a pole go to pymap3d itself.
+    """
+
+    def __init__(self, lat0_deg: float, lon0_deg: float, h0_m: float) -> None:
+        self.origin = (lat0_deg, lon0_deg, h0_m)
+        self.near_pole = not abs(lat0_deg) < 89.0
+        ell = pymap3d.Ellipsoid.from_name("wgs84")
+        self.a = ell.semimajor_axis
+        self.b = ell.semiminor_axis
+        self.E = np.sqrt(self.a**2 - self.b**2)
+        lat0 = np.radians(lat0_deg)
+        lon0 = np.radians(lon0_deg)
+        self.sin_lat0, self.cos_lat0 = np.sin(lat0), np.cos(lat0)
+        self.sin_lon0, self.cos_lon0 = np.sin(lon0), np.cos(lon0)
+        self.x0, self.y0, self.z0 = pymap3d.geodetic2ecef(lat0_deg, lon0_deg, h0_m, ell)
+
+    def __call__(self, ned: FloatArray) -> FloatArray:
+        """(N, 3) NED positions → (N, 3) rows of latitude °, longitude °, altitude m."""
+        if self.near_pole:
+            lat, lon, h = pymap3d.ned2geodetic(ned[:, 0], ned[:, 1], ned[:, 2], *self.origin)
+            return np.stack([np.asarray(lat), np.asarray(lon), np.asarray(h)], axis=1)
+        north, east, up = ned[:, 0], ned[:, 1], -ned[:, 2]
+        a, b, E = self.a, self.b, self.E
+        t = self.cos_lat0 * up - self.sin_lat0 * north
+        w = self.sin_lat0 * up + self.cos_lat0 * north
+        x = self.x0 + (self.cos_lon0 * t - self.sin_lon0 * east)
+        y = self.y0 + (self.sin_lon0 * t + self.cos_lon0 * east)
+        z = self.z0 + w
+        r = np.sqrt(x**2 + y**2 + z**2)
+        u = np.sqrt(0.5 * (r**2 - E**2) + 0.5 * np.hypot(r**2 - E**2, 2 * E * z))
+        hxy = np.hypot(x, y)
+        huE = np.hypot(u, E)
+        beta = np.arctan(huE / u * z / hxy)
+        beta += ((b * u - a * huE + E**2) * np.sin(beta)) / (
+            a * huE * 1 / np.cos(beta) - E**2 * np.cos(beta)
+        )
+        out = np.empty((ned.shape[0], 3))
+        out[:, 0] = np.degrees(np.arctan(a / b * np.tan(beta)))
+        out[:, 1] = np.degrees(np.arctan2(y, x))
+        alt = np.hypot(z - b * np.sin(beta), hxy - a * np.cos(beta))
+        inside = x**2 / a**2 + y**2 / a**2 + z**2 / b**2 < 1
+        out[:, 2] = np.where(inside, -alt, alt)
+        return out
+
+
 def _default_specs(n: int) -> list[VehicleSpec]:
     # A square grid 10 m apart, so that N vehicles never start on top of each other.
     side = max(1, math.ceil(math.sqrt(n)))
@@ -213,10 +264,15 @@ class SimWorld:
         self._radio_dead = np.zeros(self.n, dtype=np.bool_)
         self._radio_open = np.zeros(self.n, dtype=np.bool_)
         self._vehicle_handles: dict[int, SimVehicle] = {}
+        self._to_geodetic = NedToGeodetic(*self.origin)
         self._reported_cache: (
             tuple[float, float, tuple[FloatArray, FloatArray, FloatArray]] | None
         ) = None
         self._radio_handles: dict[int, SimRadio] = {}
+        # Vehicle i -> (its mode when the watch began, future) of ``mode_change`` callers.
+        self._mode_watchers: dict[int, list[tuple[int, asyncio.Future[None]]]] = {}
+        self._fresh_watchers: list[int] = []
+        self._modes_seen = self.vehicles.mode.copy()
 
     # -- handles ---------------------------------------------------------------------
     def _index(self, i: int) -> int:
@@ -256,6 +312,7 @@ class SimWorld:
         The vehicle itself flies on (and falls back to HOLD once setpoints stop).
         """
         self._link_dead[self._index(i)] = True
+        self.wake(i)
 
     def kill_radio(self, i: int) -> None:
         """Vehicle ``i``'s radio dies: it neither sends nor receives; ``healthy`` is False."""
@@ -304,6 +361,8 @@ class SimWorld:
                 self.step()
         finally:
             self._running = False
+            for i in list(self._mode_watchers):
+                self.wake(i)
 
     def step(self) -> None:
         """One physics step of ``1/physics_hz`` (``run()`` calls this; tests may too)."""
@@ -318,6 +377,50 @@ class SimWorld:
         self.battery = np.maximum(self.battery - drain * dt, 0.0)
         if vehicles.time_s + 0.5 * dt >= self._samples_taken * self.sample_period:
             self._publish()
+        if self._mode_watchers:
+            self._check_modes()
+
+    def mode_change(self, i: int) -> asyncio.Future[None]:
+        """A future that resolves after the first physics step that leaves vehicle ``i``
+        in another flight mode than now, or at ``wake(i)`` (its link died, it was
+        closed, the world stopped). Waiting on it replaces polling the mode every step.
+        """
+        future = asyncio.get_running_loop().create_future()
+        mode = int(self.vehicles.mode[self._index(i)])
+        self._mode_watchers.setdefault(i, []).append((mode, future))
+        self._fresh_watchers.append(i)
+        return future
+
+    def wake(self, i: int) -> None:
+        """Resolve every ``mode_change(i)`` future now."""
+        for _, future in self._mode_watchers.pop(i, ()):
+            if not future.done():
+                future.set_result(None)
+
+    def _check_modes(self) -> None:
+        # A watcher kept at the last check saw the mode of then; so only vehicles whose
+        # mode changed since, and watchers added since, need looking at.
+        mode = self.vehicles.mode
+        changed = np.flatnonzero(mode != self._modes_seen).tolist()
+        self._modes_seen = mode.copy()
+        fresh, self._fresh_watchers = self._fresh_watchers, []
+        for i in sorted({*changed, *fresh}):
+            watchers = self._mode_watchers.get(i)
+            if watchers is None:
+                continue
+            now = int(mode[i])
+            kept = []
+            for before, future in watchers:
+                if future.done():  # its waiter was cancelled
+                    continue
+                if now != before:
+                    future.set_result(None)
+                else:
+                    kept.append((before, future))
+            if kept:
+                self._mode_watchers[i] = kept
+            else:
+                del self._mode_watchers[i]
 
     def _publish(self) -> None:
         self._samples_taken += 1
@@ -342,18 +445,22 @@ class SimWorld:
         """What every receiver reports at loop time ``now``: NED positions (N, 3),
         NED velocities (N, 3) and geodetic ``(lat, lon, alt)`` rows (N, 3).
 
-        Computed once per instant for all vehicles (one vectorised pymap3d call)
+        Computed once per instant for all vehicles (one vectorised conversion)
         and cached, as all telemetry streams tick on the same grid.
         """
         cache = self._reported_cache
         if cache is not None and cache[0] == now and cache[1] == self.vehicles.time_s:
             return cache[2]
         pos = self.gps.reported_all(self.model_time(now))
-        lat, lon, alt = pymap3d.ned2geodetic(pos[:, 0], pos[:, 1], pos[:, 2], *self.origin)
-        geo = np.stack([np.asarray(lat), np.asarray(lon), np.asarray(alt)], axis=1)
-        value = (pos, self.gps.fix_vel.copy(), geo)
+        value = (pos, self.gps.fix_vel.copy(), self._to_geodetic(pos))
         self._reported_cache = (now, self.vehicles.time_s, value)
         return value
+
+    def reported_row(self, i: int, now: float) -> tuple[list[float], list[float], list[float]]:
+        """Row ``i`` of ``reported(now)`` as Python floats: NED position, NED velocity,
+        ``(lat, lon, alt)``."""
+        pos, vel, geo = self.reported(now)
+        return pos[i].tolist(), vel[i].tolist(), geo[i].tolist()
 
     def flight_mode(self, i: int) -> str:
         return FLIGHT_MODE_NAMES[int(self.vehicles.mode[i])]

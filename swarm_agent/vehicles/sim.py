@@ -67,6 +67,12 @@ class SimVehicle:
                 self._closed_event.set()
         return self._closed_event
 
+    async def _next_mode(self) -> int:
+        """The flight mode after it next changes (or the link dies, or the world stops)."""
+        await self._world.mode_change(self._i)
+        self._check_link()
+        return int(self._world.vehicles.mode[self._i])
+
     @property
     def link_ok(self) -> bool:
         return self._world.link_ok(self._i) and not self._closed
@@ -110,11 +116,8 @@ class SimVehicle:
             self._world.vehicles.takeoff(self._i, altitude_m)
         except CommandRejected as exc:
             raise VehicleError(f"{self._name()}: {exc}") from None
-        model = self._world.vehicles
         while True:
-            await asyncio.sleep(self._world.dt)
-            self._check_link()
-            mode = int(model.mode[self._i])
+            mode = await self._next_mode()
             if mode == Mode.HOLD:
                 return
             if mode != Mode.TAKEOFF:
@@ -149,9 +152,7 @@ class SimVehicle:
         self._check_running()
         model.land(self._i)
         while True:
-            await asyncio.sleep(self._world.dt)
-            self._check_link()
-            mode = int(model.mode[self._i])
+            mode = await self._next_mode()
             if mode == Mode.GROUND:
                 return
             if mode != Mode.LAND:
@@ -172,22 +173,20 @@ class SimVehicle:
         world = self._world
         i = self._i
         now = asyncio.get_running_loop().time()
-        positions, velocities, geodetic = world.reported(now)
-        pos, vel = positions[i], velocities[i]
-        lat, lon, alt = geodetic[i]
+        pos, vel, (lat, lon, alt) = world.reported_row(i, now)
         model = world.vehicles
-        acc = model.acc[i]
+        acc = model.acc[i].tolist()
         return Telemetry(
             time_s=now,
-            position_ned=(float(pos[0]), float(pos[1]), float(pos[2])),
-            latitude_deg=float(lat),
-            longitude_deg=float(lon),
-            altitude_amsl_m=float(alt),
-            velocity_ned=(float(vel[0]), float(vel[1]), float(vel[2])),
-            accel_ned=(float(acc[0]), float(acc[1]), float(acc[2])),
+            position_ned=(pos[0], pos[1], pos[2]),
+            latitude_deg=lat,
+            longitude_deg=lon,
+            altitude_amsl_m=alt,
+            velocity_ned=(vel[0], vel[1], vel[2]),
+            accel_ned=(acc[0], acc[1], acc[2]),
             gps_hacc_m=float(world.gps.hacc[i]),
             armed=bool(model.armed[i]),
-            in_air=bool(model.in_air()[i]),
+            in_air=model.in_air_at(i),
             battery_pct=float(world.battery[i]),
             flight_mode=world.flight_mode(i),
             link_ok=self.link_ok,
@@ -223,6 +222,7 @@ class SimVehicle:
         self._connected = False
         if self._closed_event is not None:
             self._closed_event.set()
+        self._world.wake(self._i)
         task, self._physics = self._physics, None
         if task is not None:
             task.cancel()
