@@ -25,11 +25,18 @@ from swarm_agent.core.neighbour_table import NeighbourTable, neighbour_state_fro
 from swarm_agent.core.neighbours import OwnState, Vec3
 from swarm_agent.core.planner import Decision, decide
 from swarm_agent.radios.base import Radio, RadioError
+from swarm_agent.runtime.base_station import BASE_STATION_ID
 from swarm_agent.runtime.config import AgentConfig
 from swarm_agent.runtime.logs import AgentLog, JsonlSink
 from swarm_agent.vehicles.base import Telemetry, Vehicle, VehicleError
 
 T = TypeVar("T")
+
+
+#: The supervisor's clock check: this many stale/future rejections within the window,
+#: with no FLOCAM accepted, mean this UAV cannot be heard (or hear) — ALARM.
+CLOCK_CHECK_WINDOW_S = 5.0
+CLOCK_CHECK_MIN_REJECTED = 3
 
 
 class _Alarm(Exception):
@@ -81,6 +88,8 @@ class Agent:
         self.setpoint_speed_mps: float = config.params.max_speed_mps
         self._streaming = asyncio.Event()
         self.counters: dict[str, int] = {}
+        self.peer_clock_rejected = 0
+        """Authenticated frames of other UAVs refused as stale/future (the clock check)."""
         self._changed: asyncio.Event | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
         self._msg_id = {"flocam": 0, "service": 0}
@@ -345,6 +354,7 @@ class Agent:
             with contextlib.suppress(Exception):
                 await asyncio.wait_for(self.vehicle.disarm(), 5.0)
             self.log.sync()
+            await self._alarm_beacon()
             return
         if self.mission.state is S.AT_GOAL and not self.cfg.land_at_end:
             await self.vehicle.hold()
@@ -357,6 +367,21 @@ class Agent:
             with contextlib.suppress(VehicleError):
                 await self.vehicle.disarm()
             self.event(MissionEvent.LANDED)
+
+    async def _alarm_beacon(self) -> None:
+        """After an ALARM the UAV may still be in the air (a lost link with an autopilot
+        that holds): keep broadcasting its last known state — and receiving — until fresh
+        telemetry shows it on the ground, or for ``alarm_beacon_s``, so others can avoid it."""
+        loop_deadline = self.now() + self.cfg.safety.alarm_beacon_s
+        while self.now() < loop_deadline:
+            t = self.telem
+            if t is None:
+                return
+            fresh = self.now() - t.time_s <= self.cfg.safety.telemetry_stale_s and t.link_ok
+            if fresh and not t.in_air:
+                return
+            await asyncio.sleep(self.params.comm_period_s / 2)
+        self.log.warning("alarm_beacon_ended", after_s=self.cfg.safety.alarm_beacon_s)
 
     def _require_telem(self) -> Telemetry:
         if self.telem is None:
@@ -413,6 +438,13 @@ class Agent:
             self._goal_geodetic = (goal, geo)
         glat, glon, _ = self._goal_geodetic[1]
         self._last_ts = msg.next_timestamp(self._last_ts, self.wall())
+        velocity, accel, hacc = t.velocity_ned, t.accel_ned, t.gps_hacc_m
+        age = self.now() - t.time_s
+        if age > self.cfg.safety.telemetry_stale_s or not t.link_ok:
+            # Last known position only: do not let others dead-reckon an old velocity,
+            # and say how uncertain the position has become.
+            velocity, accel = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+            hacc = t.gps_hacc_m + age * self.params.max_speed_mps
         return msg.Flocam(
             sender_id=self.cfg.uav_id,
             message_id=self._next_id("flocam"),
@@ -420,12 +452,12 @@ class Agent:
             lat_deg=t.latitude_deg,
             lon_deg=t.longitude_deg,
             alt_amsl_m=t.altitude_amsl_m,
-            velocity_ned=t.velocity_ned,
-            accel_ned=t.accel_ned,
+            velocity_ned=velocity,
+            accel_ned=accel,
             goal_lat_deg=glat,
             goal_lon_deg=glon,
             flock=self.cfg.flock,
-            gps_hacc_m=t.gps_hacc_m,
+            gps_hacc_m=hacc,
             mission_state=int(self.mission.state),
         )
 
@@ -443,6 +475,12 @@ class Agent:
             return
         if isinstance(m, msg.Rejected):
             self.log.debug("frame_rejected", reason=m.reason)
+            if m.reason in ("stale", "future") and m.sender_id not in (
+                None,
+                BASE_STATION_ID,
+                self.cfg.uav_id,
+            ):
+                self.peer_clock_rejected += 1  # an authenticated UAV we cannot use
             return
         if isinstance(m, msg.Flocam):
             if m.sender_id == self.cfg.uav_id:
@@ -526,8 +564,27 @@ class Agent:
         now = self.now()
         await asyncio.sleep(start + math.ceil((now - start) / period) * period - now)
 
+    def _clock_suspect(self, window: list[tuple[float, int, int]]) -> str | None:
+        """Authenticated frames from other UAVs keep failing the freshness window and
+        none pass: a wall clock is wrong (this UAV's or theirs), and they cannot hear
+        each other. Old or early base-station commands alone do not count."""
+        now = self.now()
+        window.append((now, self.peer_clock_rejected, self.counters.get("flocam", 0)))
+        while window and now - window[0][0] > CLOCK_CHECK_WINDOW_S:
+            window.pop(0)
+        rejected = window[-1][1] - window[0][1]
+        accepted = window[-1][2] - window[0][2]
+        if rejected >= CLOCK_CHECK_MIN_REJECTED and accepted == 0:
+            return (
+                f"clock: {rejected} authenticated UAV frames rejected as stale/future and none "
+                f"accepted in {CLOCK_CHECK_WINDOW_S:.0f} s (this UAV's or the senders' wall clock "
+                "is wrong: they cannot hear each other)"
+            )
+        return None
+
     async def _supervisor(self) -> None:
         S, lim = MissionState, self.cfg.safety
+        clock_window: list[tuple[float, int, int]] = []
         while True:
             await asyncio.sleep(0.1)
             state = self.mission.state
@@ -535,6 +592,10 @@ class Agent:
                 continue
             if not self.radio.healthy:
                 self.alarm("radio unhealthy")
+                continue
+            clock = self._clock_suspect(clock_window)
+            if clock is not None:
+                self.alarm(clock)
                 continue
             t = self.telem
             if t is None:

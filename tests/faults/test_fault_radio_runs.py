@@ -70,16 +70,18 @@ def test_clock_skew_inside_the_window_is_harmless() -> None:
     assert not m["radio"]["rejected"].get("stale") and not m["radio"]["rejected"].get("future")
 
 
-def test_clock_skew_beyond_the_window_rejects_frames_and_is_reported() -> None:
+def test_clock_skew_beyond_the_window_rejects_frames_and_alarms() -> None:
     m = fly(ca2(_fault('kind = "clock_skew"\nuav = 2\noffset_s = 120.0'), limit_s=40.0), 1)
     rejected = m["radio"]["rejected"]
     # UAV 1 finds UAV 2's frames 120 s in the future; UAV 2 finds everything else
     # (UAV 1 and the base station's START) 120 s old.
-    assert rejected["future"] > 10 and rejected["stale"] > 10
-    assert not m["all_reached"] and m["timed_out"]
-    # UAV 2 never starts; UAV 1, blind to it, flies to UAV 2's hover point: the mission
-    # metrics leave UAV 2 out (not in the mission), the airborne metrics do not.
-    assert m["faults"]["airborne"]["safety_violations"] == 1
+    assert rejected["future"] >= 3 and rejected["stale"] >= 3
+    # Neither can hear the other: both supervisors see only rejected frames and raise
+    # ALARM before flying (without that check UAV 1 flew into UAV 2's hover point).
+    assert not m["all_reached"]
+    assert set(m["alarms"]) == {"1", "2"}
+    assert all("clock" in reason for reason in m["alarms"].values())
+    assert m["faults"]["airborne"]["safety_violations"] == 0
 
 
 def test_gps_glitch_does_not_crash_and_is_reported() -> None:
