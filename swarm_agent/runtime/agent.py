@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
 from swarm_agent.core import messages as msg
+from swarm_agent.core.distances import braking_distance_m
 from swarm_agent.core.mission import AIRBORNE_STATES, Mission, MissionEvent, MissionState
 from swarm_agent.core.neighbour_table import NeighbourTable, neighbour_state_from_flocam
 from swarm_agent.core.neighbours import OwnState, Vec3
@@ -89,6 +90,13 @@ class Agent:
         self._streaming = asyncio.Event()
         self.counters: dict[str, int] = {}
         self.peer_clock_rejected = 0
+        self._shutdown_requested = False
+        p = config.params
+        # How far the UAV can be from its last report once we lost it: the autopilot flies
+        # on for up to a second (offboard-loss timeout), then brakes.
+        self._drift_bound_m = p.max_speed_mps * 1.0 + braking_distance_m(
+            p.max_speed_mps, p.max_accel_mps2, p.jerk_mps3
+        )
         """Authenticated frames of other UAVs refused as stale/future (the clock check)."""
         self._changed: asyncio.Event | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -159,7 +167,8 @@ class Agent:
         if self._loop is None:
             return
         self.log.warning("shutdown", reason=reason)
-        self.event(MissionEvent.LAND, reason)
+        self._shutdown_requested = True
+        self.event(MissionEvent.LAND, reason)  # in ALARM: ends the beacon instead
 
     async def _wait_state(self, pred: Callable[[MissionState], bool]) -> MissionState:
         assert self._changed is not None
@@ -237,6 +246,10 @@ class Agent:
                 radio=self.radio_stats(),
             )
             self.log.close()
+        return self.result_so_far()
+
+    def result_so_far(self) -> AgentResult:
+        """How the mission stands now (also for a run that was cut short)."""
         return AgentResult(
             uav_id=self.cfg.uav_id,
             final_state=self.mission.state,
@@ -373,7 +386,7 @@ class Agent:
         that holds): keep broadcasting its last known state — and receiving — until fresh
         telemetry shows it on the ground, or for ``alarm_beacon_s``, so others can avoid it."""
         loop_deadline = self.now() + self.cfg.safety.alarm_beacon_s
-        while self.now() < loop_deadline:
+        while self.now() < loop_deadline and not self._shutdown_requested:
             t = self.telem
             if t is None:
                 return
@@ -442,9 +455,9 @@ class Agent:
         age = self.now() - t.time_s
         if age > self.cfg.safety.telemetry_stale_s or not t.link_ok:
             # Last known position only: do not let others dead-reckon an old velocity,
-            # and say how uncertain the position has become.
+            # and widen the reported accuracy by how far it may have gone since.
             velocity, accel = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
-            hacc = t.gps_hacc_m + age * self.params.max_speed_mps
+            hacc = t.gps_hacc_m + self._drift_bound_m
         return msg.Flocam(
             sender_id=self.cfg.uav_id,
             message_id=self._next_id("flocam"),

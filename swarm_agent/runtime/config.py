@@ -32,7 +32,7 @@ class SafetyLimits:
     """How long to wait for the vehicle to be ready (position, home)."""
     command_timeout_s: float = 60.0
     """Take-off and landing must finish within this."""
-    alarm_beacon_s: float = 60.0
+    alarm_beacon_s: float = 600.0
     """After an ALARM, keep broadcasting the last known state this long unless fresh
     telemetry shows the UAV on the ground (a lost link may leave it hovering)."""
 

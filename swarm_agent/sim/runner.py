@@ -158,7 +158,8 @@ async def simulate(
         if pending:
             timed_out = True
             for a in agents:
-                if a.mission.state not in (MissionState.DONE, MissionState.ALARM):
+                if a.mission.state is not MissionState.DONE:
+                    # Lands a flying UAV; ends the beacon of one in ALARM.
                     a.request_shutdown("scenario duration limit reached")
             _, still = await asyncio.wait(pending, timeout=SHUTDOWN_GRACE_S)
             for t in still:
@@ -170,7 +171,10 @@ async def simulate(
     with contextlib.suppress(Exception):
         await base.radio.close()
 
-    results = [t.result() for t in tasks if not t.cancelled()]
+    results = [
+        t.result() if not t.cancelled() else a.result_so_far()
+        for t, a in zip(tasks, agents, strict=True)
+    ]
     traj = recorder.trajectory()
     outcomes = [
         UavOutcome(

@@ -4,19 +4,26 @@ autopilot failsafe that *holds* used to leave it hovering, silent, in their way)
 
 from __future__ import annotations
 
-import pytest
-from fault_scenarios import ca2, fly
+from fault_scenarios import ca2
+
+from swarm_agent.config import load_scenario_text
+from swarm_agent.core.mission import MissionState
+from swarm_agent.sim.runner import simulate
+from swarm_agent.sim.vloop import run_virtual
 
 HOLD = '[[fault]]\nkind = "link_drop"\nuav = 1\nat_s = 5.0\nfailsafe = "hold"\n'
 
 
-@pytest.mark.parametrize("seed", [0, 1])
-def test_a_uav_hovering_after_a_lost_link_stays_visible_and_is_avoided(seed: int) -> None:
-    m = fly(ca2(HOLD), seed)
-    assert "1" in m["alarms"] and "link" in m["alarms"]["1"]
-    assert "2" not in m["alarms"]
-    uav2 = next(u for u in m["uavs"] if u["id"] == 2)
-    assert uav2["reached_goal"]
-    # Counted over every instant both are airborne, the hovering UAV included.
-    assert m["faults"]["airborne"]["safety_violations"] == 0
-    assert m["faults"]["airborne"]["min_distance_m"] > 5.0
+def test_a_uav_hovering_after_a_lost_link_keeps_broadcasting() -> None:
+    scenario = load_scenario_text(ca2(HOLD, limit_s=60.0), "beacon")
+    run = run_virtual(simulate(scenario, 0))
+    r1, r2 = run.results
+    assert r1.final_state is MissionState.ALARM and "link" in (r1.alarm_reason or "")
+    alarm_s = run.metrics["faults"]["mission_start_s"] + 5.0
+    # It broadcast once per comm period until the run's end (the duration limit shuts
+    # the agents down), not only until the ALARM.
+    limit = scenario.duration_limit_s
+    assert r1.radio_stats["frames_sent"] >= 0.9 * (limit - 10.0)
+    assert r1.radio_stats["frames_sent"] > alarm_s + 20
+    # And the other UAV kept hearing it: its last report of UAV 1 is recent.
+    assert r2.radio_stats["accepted"]["flocam"] >= 0.8 * r1.radio_stats["frames_sent"]

@@ -1,0 +1,84 @@
+"""The vehicle model's two ways of stepping: row by row in floats (few vehicles) and
+all at once in arrays (many) fly the same control laws."""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+import pytest
+
+import swarm_agent.sim.models as models
+from swarm_agent.sim.models import (
+    Mode,
+    VehicleArrayModel,
+    VehicleLimits,
+    _braking_speed_1,
+    _stopping_distance_from_1,
+    braking_speed,
+    stopping_distance_from,
+)
+
+DT = 0.02
+
+
+def fly(monkeypatch: pytest.MonkeyPatch, rows: bool, seed: int) -> npt.NDArray[np.float64]:
+    """Take-off, offboard legs with changing setpoints, a lost stream (failsafe HOLD),
+    landing; returns position, velocity, acceleration and mode per step."""
+    monkeypatch.setattr(models, "SCALAR_MAX_VEHICLES", 100 if rows else 0)
+    rng = np.random.default_rng(seed)
+    n = 5
+    start = np.c_[rng.uniform(-20.0, 20.0, (n, 2)), np.zeros(n)]
+    limits = [
+        VehicleLimits(
+            max_accel_mps2=float(rng.uniform(1.5, 3.0)), jerk_mps3=float(rng.uniform(1.5, 4.0))
+        )
+        for _ in range(n)
+    ]
+    m = VehicleArrayModel(start, limits, rng=np.random.default_rng(seed))
+    offset = rng.normal(size=(n, 3)) * 0.5
+    flying = range(n - 1)  # the last one stays on the ground
+    for i in flying:
+        m.arm(i)
+        m.takeoff(i, 10.0)
+    trace = []
+    for k in range(3000):
+        if k == 500 or (500 < k < 1800 and k % 200 == 0):
+            for i in flying:
+                sp = (float(rng.uniform(-30, 30)), float(rng.uniform(-30, 30)), -10.0)
+                m.set_setpoint(i, sp, float(rng.uniform(0.5, 3.5)))
+                if k == 500:
+                    m.start_offboard(i)
+        elif 500 < k < 1800 and k % 5 == 0:
+            m.setpoint_age[: n - 1] = 0.0  # the stream goes on, then stops at 1800
+        if k == 2100:
+            for i in flying:
+                m.land(i)
+        m.step(DT, offset)
+        trace.append(np.c_[m.pos, m.vel, m.acc, m.mode])
+    return np.array(trace)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_rows_and_arrays_fly_the_same(monkeypatch: pytest.MonkeyPatch, seed: int) -> None:
+    rows = fly(monkeypatch, True, seed)
+    arrays = fly(monkeypatch, False, seed)
+    assert np.array_equal(rows[..., 9], arrays[..., 9])  # the same modes at the same steps
+    assert set(rows[-1, :4, 9]) == {Mode.GROUND}  # all of it happened: they landed again
+    assert np.abs(rows[..., :9] - arrays[..., :9]).max() < 1e-6
+
+
+def test_scalar_braking_helpers_match_the_array_ones() -> None:
+    rng = np.random.default_rng(3)
+    a = rng.uniform(1.0, 3.0, 500)
+    j = rng.uniform(1.0, 4.0, 500)
+    d = np.concatenate([rng.uniform(0.0, 0.05, 250), rng.uniform(0.0, 30.0, 250)])
+    v, slope = braking_speed(d, a, j)
+    s = rng.uniform(-1.0, 4.0, 500)
+    along = rng.uniform(-3.0, 3.0, 500)
+    stop = stopping_distance_from(s, along, a, j)
+    for k in range(500):
+        v1, slope1 = _braking_speed_1(float(d[k]), float(a[k]), float(j[k]))
+        assert v1 == pytest.approx(v[k], rel=1e-12, abs=1e-15)
+        assert slope1 == pytest.approx(slope[k], rel=1e-12)
+        stop1 = _stopping_distance_from_1(float(s[k]), float(along[k]), float(a[k]), float(j[k]))
+        assert stop1 == pytest.approx(stop[k], rel=1e-12, abs=1e-15)
