@@ -19,7 +19,7 @@ profile = "profiles/uav1.toml"
 deployed: ``security.key_file = "fleet.key"``, ``logging.dir = "logs"``) and the key
 file, before anything connects; problems are ``ConfigError``s naming the file and the
 field. Local paths resolve against the fleet file's directory (``~`` expands).
-May import ``swarm_agent.config``, ``swarm_agent.runtime.keys``, ``fleet.toml_out``,
+May import ``swarm_agent.config``, ``swarm_agent.runtime.keys``, ``config.toml_out``,
 pydantic and the standard library.
 """
 
@@ -43,7 +43,7 @@ from swarm_agent.config.errors import (
     show,
 )
 from swarm_agent.config.profile import ConfigModel, Integer, Number, profile_from_document
-from swarm_agent.fleet.toml_out import TomlWriteError, dump_toml
+from swarm_agent.config.toml_out import TomlWriteError, dump_toml
 from swarm_agent.runtime.keys import KeyFileError, load_keyring
 
 #: Names of the deployed files inside a host's working directory.

@@ -77,6 +77,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from swarm_agent.config.toml_out import dump_toml
 from swarm_agent.core.params import BEHAVIOUR_KEYS, BehaviourParams
 from swarm_agent.sim.stats import mean_ci
 
@@ -505,59 +506,8 @@ def default_group_style(name: str, setups: Sequence[Setup]) -> GroupStyle:
 
 # --------------------------------------------------------------------------- TOML out
 
-
-def _toml_value(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        if math.isnan(value):
-            return "nan"
-        if math.isinf(value):
-            return "inf" if value > 0 else "-inf"
-        return repr(value)
-    if isinstance(value, str):
-        return json.dumps(value, ensure_ascii=False)
-    if isinstance(value, list):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    if isinstance(value, dict):
-        return "{" + ", ".join(f"{_toml_key(k)} = {_toml_value(v)}" for k, v in value.items()) + "}"
-    raise GridError(f"cannot write {value!r} ({type(value).__name__}) to TOML")
-
-
-def _toml_key(key: str) -> str:
-    return key if re.match(r"^[A-Za-z0-9_-]+$", key) else json.dumps(key)
-
-
-def _is_table_array(value: Any) -> bool:
-    return isinstance(value, list) and bool(value) and all(isinstance(v, dict) for v in value)
-
-
-def toml_dumps(data: Mapping[str, Any]) -> str:
-    """TOML text for a scenario-shaped document (tables, arrays of tables, values)."""
-    out = io.StringIO()
-
-    def emit(table: Mapping[str, Any], prefix: str) -> None:
-        plain = {
-            k: v for k, v in table.items() if not isinstance(v, dict) and not _is_table_array(v)
-        }
-        for k, v in plain.items():
-            out.write(f"{_toml_key(k)} = {_toml_value(v)}\n")
-        for k, v in table.items():
-            full = f"{prefix}{_toml_key(k)}"
-            if isinstance(v, dict):
-                out.write(f"\n[{full}]\n")
-                emit(v, full + ".")
-            elif _is_table_array(v):
-                for item in v:
-                    out.write(f"\n[[{full}]]\n")
-                    # Nested tables inside an array element are written inline.
-                    for ik, iv in item.items():
-                        out.write(f"{_toml_key(ik)} = {_toml_value(iv)}\n")
-
-    emit(data, "")
-    return out.getvalue()
+#: Derived scenario files are written with the project's one TOML writer.
+toml_dumps = dump_toml
 
 
 # --------------------------------------------------------------------------- files

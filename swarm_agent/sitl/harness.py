@@ -34,7 +34,7 @@ SIGKILL — when the run ends, however it ends.
 
 May import the standard library, numpy, ``swarm_agent.core``, ``swarm_agent.config``,
 ``swarm_agent.radios``, ``swarm_agent.runtime`` (keys, base station),
-``swarm_agent.sim`` (metrics, trajectory, figures), ``swarm_agent.fleet.toml_out`` and
+``swarm_agent.sim`` (metrics, trajectory, figures), ``swarm_agent.config.toml_out`` and
 ``swarm_agent.sitl.px4``; never the agent itself (it runs in its own processes).
 """
 
@@ -666,7 +666,7 @@ class SitlHarness:
     # -- launch -----------------------------------------------------------------------
     async def launch(self) -> None:
         """Write key and profiles, start every autopilot and agent and the base station."""
-        from swarm_agent.fleet.toml_out import dump_toml
+        from swarm_agent.config.toml_out import dump_toml
         from swarm_agent.radios.udp import UdpBroadcastRadio
         from swarm_agent.runtime.base_station import BaseStation
         from swarm_agent.runtime.keys import new_key, write_keyfile

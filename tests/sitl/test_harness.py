@@ -147,7 +147,7 @@ def test_build_trajectory_resamples_and_marks_a_dead_agent() -> None:
 
 
 def test_profile_document_is_a_valid_profile(tmp_path: Path) -> None:
-    from swarm_agent.fleet.toml_out import dump_toml
+    from swarm_agent.config.toml_out import dump_toml
 
     scenario = load_scenario_text(
         """

@@ -12,7 +12,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from swarm_agent.fleet.toml_out import TomlWriteError, dump_toml
+from swarm_agent.config.toml_out import TomlWriteError, dump_toml
 
 PROFILES = Path(__file__).resolve().parents[2] / "profiles"
 
