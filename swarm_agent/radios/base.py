@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 from collections.abc import AsyncIterator
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
@@ -47,3 +48,14 @@ class Radio(Protocol):
     def frames(self) -> AsyncIterator[bytes]: ...
 
     async def close(self) -> None: ...
+
+
+async def frames_until_closed(queue: asyncio.Queue[bytes | None]) -> AsyncIterator[bytes]:
+    """Yield the frames put on ``queue`` until the ``None`` a radio puts there on close
+    (put back, so that any other reader of the same radio ends too)."""
+    while True:
+        frame = await queue.get()
+        if frame is None:
+            queue.put_nowait(None)
+            return
+        yield frame

@@ -14,7 +14,7 @@ import asyncio
 import random
 from collections.abc import AsyncIterator, Callable
 
-from swarm_agent.radios.base import RadioError, RadioStats
+from swarm_agent.radios.base import RadioError, RadioStats, frames_until_closed
 
 DEFAULT_MAX_FRAME_BYTES = 100
 """As an XBee 802.15.4 frame, so the simulated fleet meets the real limit."""
@@ -125,14 +125,9 @@ class MemoryRadio:
         self.stats.frames_sent += 1
         self.medium._broadcast(self, bytes(frame))
 
-    async def frames(self) -> AsyncIterator[bytes]:
+    def frames(self) -> AsyncIterator[bytes]:
         """Received frames, in order, until ``close()``."""
-        while True:
-            frame = await self._queue.get()
-            if frame is None:
-                self._queue.put_nowait(None)  # so any other reader ends too
-                return
-            yield frame
+        return frames_until_closed(self._queue)
 
     async def close(self) -> None:
         if self.closed:

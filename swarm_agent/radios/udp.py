@@ -26,7 +26,7 @@ import ipaddress
 import socket
 from collections.abc import AsyncIterator
 
-from swarm_agent.radios.base import RadioError, RadioStats
+from swarm_agent.radios.base import RadioError, RadioStats, frames_until_closed
 
 DEFAULT_BROADCAST_ADDR = "255.255.255.255"
 DEFAULT_MTU = 100
@@ -157,14 +157,9 @@ class _UdpRadio:
             self._lost = True
         self._queue.put_nowait(None)
 
-    async def frames(self) -> AsyncIterator[bytes]:
+    def frames(self) -> AsyncIterator[bytes]:
         """Received frames (not our own) until ``close()`` or the socket is lost."""
-        while True:
-            frame = await self._queue.get()
-            if frame is None:
-                self._queue.put_nowait(None)  # so any other reader ends too
-                return
-            yield frame
+        return frames_until_closed(self._queue)
 
     async def close(self) -> None:
         if self._closed:
