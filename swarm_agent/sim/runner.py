@@ -20,8 +20,9 @@ from swarm_agent.runtime.agent import Agent, AgentResult
 from swarm_agent.runtime.base_station import BASE_STATION_ID, BaseStation
 from swarm_agent.runtime.config import AgentConfig, LogSettings, SafetyLimits
 from swarm_agent.sim.faults import FaultPlan
-from swarm_agent.sim.metrics import UavOutcome, UavSpec, compute_metrics, write_metrics
+from swarm_agent.sim.metrics import UavOutcome, UavSpec, compute_metrics
 from swarm_agent.sim.models import VehicleLimits
+from swarm_agent.sim.outputs import write_run_outputs
 from swarm_agent.sim.trajectory import Trajectory, TrajectoryRecorder
 from swarm_agent.sim.vloop import run_virtual
 from swarm_agent.sim.world import SimWorld, VehicleSpec, WorldSample
@@ -211,23 +212,7 @@ def _sum_counts(dicts: Any) -> dict[str, int]:
 
 def write_outputs(run: SimRun, out_dir: Path, *, figures: bool) -> None:
     """metrics.json, trajectory.csv and (optionally) the figures into ``out_dir``."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    from swarm_agent.sim.trajectory import write_csv
-
-    write_csv(out_dir / "trajectory.csv", run.trajectory)
-    write_metrics(out_dir / "metrics.json", run.metrics)
-    if figures:
-        from swarm_agent.sim.figures import render_run
-
-        first = run.scenario.uavs[0]
-        goals = {u.id: [tuple(g) for g in u.goals] for u in run.scenario.uavs}
-        render_run(
-            out_dir,
-            run.trajectory,
-            run.metrics,
-            run.scenario.params_for(first),
-            goals=goals,
-        )
+    write_run_outputs(out_dir, run.trajectory, run.metrics, run.scenario, figures=figures)
 
 
 def run_scenario(

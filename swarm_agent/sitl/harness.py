@@ -1081,25 +1081,9 @@ def _cpu_pct(child: Child | None) -> float | None:
 
 def write_outputs(run: SitlRun, *, figures: bool) -> None:
     """metrics.json, trajectory.csv and (optionally) the figures, as ``swarm-agent sim``."""
-    from swarm_agent.sim.metrics import write_metrics
-    from swarm_agent.sim.trajectory import write_csv
+    from swarm_agent.sim.outputs import write_run_outputs
 
-    out = run.out_dir
-    out.mkdir(parents=True, exist_ok=True)
-    write_csv(out / "trajectory.csv", run.trajectory)
-    write_metrics(out / "metrics.json", run.metrics)
-    if figures:
-        from swarm_agent.sim.figures import render_run
-
-        first = run.scenario.uavs[0]
-        goals = {u.id: [tuple(g) for g in u.goals] for u in run.scenario.uavs}
-        render_run(
-            out,
-            run.trajectory,
-            run.metrics,
-            run.scenario.params_for(first),
-            goals=goals,
-        )
+    write_run_outputs(run.out_dir, run.trajectory, run.metrics, run.scenario, figures=figures)
 
 
 async def run_sitl(
