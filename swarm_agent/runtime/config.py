@@ -32,7 +32,7 @@ class SafetyLimits:
     """How long to wait for the vehicle to be ready (position, home)."""
     command_timeout_s: float = 60.0
     """Take-off and landing must finish within this."""
-    alarm_beacon_s: float = 600.0
+    alarm_beacon_s: float = 30.0
     """After an ALARM, keep broadcasting the last known state this long unless fresh
     telemetry shows the UAV on the ground (a lost link may leave it hovering)."""
 
@@ -96,6 +96,7 @@ def agent_config_from_profile(profile: Profile) -> AgentConfig:
             telemetry_stale_s=float(s.telemetry_stale_s),
             lost_link_action=s.lost_link_action,
             ready_timeout_s=float(s.ready_timeout_s),
+            alarm_beacon_s=float(s.alarm_beacon_s),
         ),
         logging=LogSettings(
             dir=Path(lg.dir), console=bool(lg.console), telemetry_hz=float(lg.telemetry_hz)
