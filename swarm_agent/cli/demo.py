@@ -5,7 +5,6 @@ the figures and metrics are."""
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
@@ -42,5 +41,4 @@ def run(args: argparse.Namespace) -> int:
     print(f"Trajectory: {out / 'trajectory.csv'}")
     for png in sorted(out.glob("*.png")):
         print(f"Figure:     {png}")
-    (out / "demo_summary.json").write_text(json.dumps({"wall_s": wall}, indent=2))
     return 0
