@@ -14,9 +14,6 @@ Rows of up to 16 UAVs report the fastest of three runs.
 - The chapter-5 grid (``scenarios/grids/chapter5.toml``) with one repetition on
   all cores, extrapolated to the 30 repetitions of the real sweep: an *estimate*.
 
-Scenario ids are limited to 1..255 by the scenario schema (the wire carries u16), so
-the 1000-UAV row builds its UAV list without that validation.
-
 Run: ``.venv/bin/python bench/run.py bench_sim`` (``bench_sim quick`` skips the
 1000-UAV row and the sweep).
 """
@@ -32,7 +29,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from swarm_agent.config.scenario import Scenario, UavSpec, load_scenario, load_scenario_text
+from swarm_agent.config.scenario import Scenario, load_scenario, load_scenario_text
 from swarm_agent.sim.runner import SimRun, simulate
 from swarm_agent.sim.vloop import run_virtual
 
@@ -63,18 +60,11 @@ packet_loss = "xbee"
         a = 2.0 * math.pi * k / n
         start = (round(radius * math.cos(a), 3), round(radius * math.sin(a), 3))
         points.append((k + 1, start, (-start[0], -start[1])))
-    if n <= 255:
-        body = "".join(
-            f"[[uav]]\nid = {i}\nstart = [{s[0]}, {s[1]}]\ngoals = [[{g[0]}, {g[1]}]]\n"
-            for i, s, g in points
-        )
-        return load_scenario_text(head + body, f"circle{n}")
-    # Beyond the schema's 255 ids: validate one UAV, construct the rest alike.
-    i, s, g = points[0]
-    one = f"[[uav]]\nid = {i}\nstart = [{s[0]}, {s[1]}]\ngoals = [[{g[0]}, {g[1]}]]\n"
-    base = load_scenario_text(head + one, f"circle{n}")
-    uavs = [UavSpec.model_construct(id=i, start=s, goals=[g], flock=0) for i, s, g in points]
-    return base.model_copy(update={"uav": uavs})
+    body = "".join(
+        f"[[uav]]\nid = {i}\nstart = [{s[0]}, {s[1]}]\ngoals = [[{g[0]}, {g[1]}]]\n"
+        for i, s, g in points
+    )
+    return load_scenario_text(head + body, f"circle{n}")
 
 
 def timed(scenario: Scenario, seed: int = 0, repeat: int = 1) -> tuple[SimRun, float, float]:

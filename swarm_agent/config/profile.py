@@ -48,7 +48,7 @@ from swarm_agent.config.errors import (
 from swarm_agent.core.params import BEHAVIOUR_KEYS, BehaviourParams
 
 #: UAV ids and flock numbers are small integers (they travel in every message).
-MAX_UAV_ID = 255
+MAX_UAV_ID = 65535  # the wire carries 16-bit sender ids; 0 is the base station
 MAX_FLOCK = 255
 
 #: Vehicle URL schemes: the built-in simulated vehicle and MAVSDK connection strings.
@@ -310,7 +310,7 @@ class UavSection(ConfigModel):
     """Identity."""
 
     id: Annotated[Integer, Field(ge=1, le=MAX_UAV_ID)]
-    """UAV id, unique in the fleet (1..255); the sender id of its messages."""
+    """UAV id, unique in the fleet (1..65535); the sender id of its messages."""
     flock: Annotated[Integer, Field(ge=0, le=MAX_FLOCK)] = 0
     """Flock group: 0 flies alone; UAVs sharing a non-zero number form a flock."""
     name: Annotated[str, Field(min_length=1)] | None = None

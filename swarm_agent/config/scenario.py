@@ -284,7 +284,7 @@ class UavSpec(BehaviourKeys):
     """One ``[[uav]]``: identity, start, goals, flock, behaviour overrides."""
 
     id: Annotated[Integer, Field(ge=1, le=MAX_UAV_ID)]
-    """UAV id, unique in the scenario (1..255)."""
+    """UAV id, unique in the scenario (1..65535)."""
     start: NedPoint
     """Start ``[north_m, east_m]`` from the origin."""
     goals: Annotated[list[NedPoint], Field(min_length=1)]

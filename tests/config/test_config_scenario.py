@@ -191,7 +191,7 @@ def test_duplicate_ids() -> None:
             "defaults.safety_distance_m",
             "must be > 0 (got 0)",
         ),
-        (HEAD + uav(256), "uav[0] (id 256).id", "must be <= 255 (got 256)"),
+        (HEAD + uav(65536), "uav[0] (id 65536).id", "must be <= 65535 (got 65536)"),
     ],
 )
 def test_values_out_of_range(text: str, field: str, message: str) -> None:
