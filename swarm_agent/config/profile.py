@@ -401,6 +401,19 @@ class SafetySection(ConfigModel):
     """What to do when the radio stops working: land, or hold position."""
     land_on_shutdown: Flag = True
     """Land when the agent is stopped (Ctrl-C, SIGTERM) while airborne."""
+
+    @field_validator("land_on_shutdown")
+    @classmethod
+    def _only_landing(cls, value: bool) -> bool:
+        # Leaving a UAV hovering under no one's control is not offered (yet): say so
+        # rather than accept a setting the agent would not honour.
+        if not value:
+            raise PydanticCustomError(
+                "config_unsupported",
+                "false is not supported: a stopped agent always lands its UAV",
+                {},
+            )
+        return value
     ready_timeout_s: Annotated[Number, Field(gt=0)] = 60.0
     """How long to wait for the vehicle to be ready (GPS fix, home) before giving up, s."""
     alarm_beacon_s: Annotated[Number, Field(ge=0)] = 30.0

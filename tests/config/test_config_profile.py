@@ -360,3 +360,10 @@ def test_profile_is_frozen(profile_dir: Path) -> None:
     profile = load_profile(write(profile_dir, profile_text()))
     with pytest.raises(ValidationError, match="frozen"):
         profile.uav.id = 2
+
+
+def test_a_setting_the_agent_would_not_honour_is_refused(profile_dir: Path) -> None:
+    err = error_of(profile_dir, profile_text(safety="land_on_shutdown = false\n"))
+    assert [i.field for i in err.issues] == ["safety.land_on_shutdown"]
+    assert "not supported" in str(err)
+    assert load_profile(write(profile_dir, profile_text(safety="land_on_shutdown = true\n")))
