@@ -414,6 +414,7 @@ class SafetySection(ConfigModel):
                 {},
             )
         return value
+
     ready_timeout_s: Annotated[Number, Field(gt=0)] = 60.0
     """How long to wait for the vehicle to be ready (GPS fix, home) before giving up, s."""
     alarm_beacon_s: Annotated[Number, Field(ge=0)] = 30.0
