@@ -425,18 +425,7 @@ def build_trajectory(
         codes[:, k] = lut[np.clip(idx, 0, None)]
         if not covered.all():
             codes[~covered, k] = code("")
-    traj = Trajectory(
-        t_s=t_rel,
-        uav_ids=tuple(log.uav_id for log in logs),
-        north_m=cols["n"],
-        east_m=cols["e"],
-        down_m=cols["d"],
-        vn_mps=cols["vn"],
-        ve_mps=cols["ve"],
-        state_codes=codes,
-        state_names=tuple(state_names),
-        extra={"speed_mps": np.hypot(cols["vn"], cols["ve"])},
-    )
+    traj = Trajectory.from_columns(t_rel, [log.uav_id for log in logs], cols, codes, state_names)
     return traj, epoch
 
 

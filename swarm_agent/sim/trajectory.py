@@ -85,6 +85,30 @@ class Trajectory:
     extra: Mapping[str, FloatArray] = field(default_factory=dict)
     """Extra columns by name, each (T, N)."""
 
+    @classmethod
+    def from_columns(
+        cls,
+        t_s: FloatArray,
+        uav_ids: Sequence[int],
+        cols: Mapping[str, FloatArray],
+        state_codes: npt.NDArray[np.int16],
+        state_names: Sequence[str],
+    ) -> Trajectory:
+        """From ``(T, N)`` columns keyed ``n, e, d, vn, ve`` (resampled logs), with the
+        horizontal speed as the ``speed_mps`` extra column, as ``swarm-agent sim`` writes."""
+        return cls(
+            t_s=t_s,
+            uav_ids=tuple(uav_ids),
+            north_m=cols["n"],
+            east_m=cols["e"],
+            down_m=cols["d"],
+            vn_mps=cols["vn"],
+            ve_mps=cols["ve"],
+            state_codes=state_codes,
+            state_names=tuple(state_names),
+            extra={"speed_mps": np.hypot(cols["vn"], cols["ve"])},
+        )
+
     def __post_init__(self) -> None:
         shape = (len(self.t_s), len(self.uav_ids))
         for name in (*_VALUE_COLUMNS, "state_codes"):

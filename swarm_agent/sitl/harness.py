@@ -496,18 +496,7 @@ def build_trajectory(
                 index[s] = len(state_names)
                 state_names.append(s)
             codes[i, j] = index[s]
-    return Trajectory(
-        t_s=np.round(grid - origin_t, 6),
-        uav_ids=tuple(uav_ids),
-        north_m=cols["n"],
-        east_m=cols["e"],
-        down_m=cols["d"],
-        vn_mps=cols["vn"],
-        ve_mps=cols["ve"],
-        state_codes=codes,
-        state_names=tuple(state_names),
-        extra={"speed_mps": np.hypot(cols["vn"], cols["ve"])},
-    )
+    return Trajectory.from_columns(np.round(grid - origin_t, 6), uav_ids, cols, codes, state_names)
 
 
 # ------------------------------------------------------------------------------ the run
