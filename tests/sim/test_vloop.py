@@ -163,3 +163,90 @@ def test_a_minute_of_four_vehicles_runs() -> None:
     assert run_virtual(main()) > 70.0
     assert world.vehicles.pos[:, 0].min() > 45.0
     assert world.medium_stats.delivered > 0
+
+
+def test_timers_due_at_the_same_instant_fire_in_the_order_set() -> None:
+    async def main() -> list[int]:
+        loop = asyncio.get_running_loop()
+        fired: list[int] = []
+        for k in range(50):
+            loop.call_at(10.0, fired.append, k)
+        await asyncio.sleep(11.0)
+        return fired
+
+    assert run_virtual(main()) == list(range(50))
+
+
+def test_cancelled_timers_never_fire_and_are_purged() -> None:
+    async def main() -> tuple[list[int], int]:
+        loop = asyncio.get_running_loop()
+        fired: list[int] = []
+        handles = [loop.call_later(1.0 + k * 0.001, fired.append, k) for k in range(500)]
+        for k, h in enumerate(handles):
+            if k % 10:
+                h.cancel()
+        await asyncio.sleep(0.5)  # an iteration purges the mostly cancelled heap
+        waiting = len(loop._timers)  # type: ignore[attr-defined]
+        await asyncio.sleep(2.0)
+        return fired, waiting
+
+    fired, waiting = run_virtual(main())
+    assert fired == list(range(0, 500, 10))
+    assert waiting <= 60  # 50 live timers (and the sleep's own)
+
+
+def test_an_exception_in_a_callback_reaches_the_handler_and_the_loop_goes_on() -> None:
+    async def main() -> tuple[list[dict[str, object]], bool]:
+        loop = asyncio.get_running_loop()
+        seen: list[dict[str, object]] = []
+        loop.set_exception_handler(lambda _loop, ctx: seen.append(ctx))
+        after: list[bool] = []
+
+        def boom() -> None:
+            raise ValueError("boom")
+
+        loop.call_soon(boom)
+        loop.call_later(1.0, boom)
+        loop.call_later(2.0, after.append, True)
+        await asyncio.sleep(3.0)
+        return seen, bool(after)
+
+    seen, went_on = run_virtual(main())
+    assert [type(c["exception"]) for c in seen] == [ValueError, ValueError]
+    assert all("boom" in str(c["message"]) for c in seen)
+    assert went_on
+
+
+def test_debug_mode_runs_asyncios_own_loop_with_the_same_timers() -> None:
+    async def main() -> tuple[list[str], float]:
+        loop = asyncio.get_running_loop()
+        fired: list[str] = []
+        loop.call_later(2.0, fired.append, "b")
+        loop.set_debug(True)  # timers set before the switch move to asyncio's heap
+        loop.call_later(1.0, fired.append, "a")
+        await asyncio.sleep(3.0)
+        return fired, loop.time()
+
+    fired, now = run_virtual(main())
+    assert fired == ["a", "b"]
+    assert now == 3.0
+
+
+def test_a_worker_thread_wakes_the_loop_through_call_soon_threadsafe() -> None:
+    async def main() -> str:
+        loop = asyncio.get_running_loop()
+        future: asyncio.Future[str] = loop.create_future()
+
+        def work() -> None:
+            loop.call_soon_threadsafe(future.set_result, "from the thread")
+
+        import threading
+
+        thread = threading.Thread(target=work)
+        thread.start()
+        try:
+            return await asyncio.wait_for(future, timeout=None)
+        finally:
+            thread.join()
+
+    assert run_virtual(main()) == "from the thread"
