@@ -153,6 +153,52 @@ def stopping_distance_from(
     return np.asarray(np.where(speed > 0.0, np.maximum(d, 0.0), 0.0))
 
 
+def _braking_speed_pre(
+    dist: FloatArray,
+    accel: FloatArray,
+    jerk: FloatArray,
+    v_r: FloatArray,
+    d_r: FloatArray,
+    v_r2: FloatArray,
+    two_a: FloatArray,
+) -> tuple[FloatArray, FloatArray]:
+    """``braking_speed`` with its terms that depend only on the limits given."""
+    d = np.maximum(dist, 1e-12)
+    release = d <= d_r
+    v_held = np.sqrt(v_r2 + two_a * np.maximum(d - d_r, 0.0))
+    slope_held = accel / np.maximum(v_held, 1e-12)
+    if not release.any():
+        return v_held, slope_held
+    tau = np.cbrt(6.0 * d / jerk)
+    v = np.where(release, 0.5 * jerk * tau * tau, v_held)
+    slope = np.where(release, 2.0 / tau, slope_held)
+    return np.asarray(v), np.asarray(slope)
+
+
+def _stopping_distance_from_pre(
+    speed: FloatArray,
+    accel_along: FloatArray,
+    accel: FloatArray,
+    jerk: FloatArray,
+    inv_2j: FloatArray,
+    two_a2: FloatArray,
+) -> FloatArray:
+    """``stopping_distance_from`` with its terms that depend only on the limits given."""
+    s = np.maximum(speed, 0.0)
+    b = np.minimum(-accel_along, accel)
+    b2 = b * b
+    p_short = np.sqrt(np.maximum(jerk * s + 0.5 * b2, 0.0))
+    p = np.maximum(np.where(s >= (two_a2 - b2) * inv_2j, accel, p_short), b)
+    p = np.maximum(p, 1e-9)
+    p2 = p * p
+    t1 = (p - b) / jerk
+    s1 = s - (p2 - b2) * inv_2j
+    s2 = p2 * inv_2j
+    d = t1 * (s - t1 * (0.5 * b + jerk * t1 / 6.0)) + (s1 * s1 - s2 * s2) / (2.0 * p)
+    d += p2 * p * inv_2j * inv_2j * (2.0 / 3.0)
+    return np.asarray(np.where(speed > 0.0, np.maximum(d, 0.0), 0.0))
+
+
 def _braking_speed_1(dist: float, accel: float, jerk: float) -> tuple[float, float]:
     """``braking_speed`` for one vehicle, in plain floats."""
     d = max(dist, 1e-12)
@@ -306,8 +352,17 @@ class VehicleArrayModel:
         self.land_detect_s = col("land_detect_s")
         self.j_plan = self.jerk * self.JERK_MARGIN
         self.j_stop = self.jerk * self.STOP_JERK_MARGIN
-        # The limits per vehicle as plain floats, for the row-by-row step.
-        self._limit_rows: list[tuple[float, ...]] = list(
+        # Terms of the braking maths that depend only on the limits, computed once by
+        # the very expressions the step used to evaluate (so the values are the same).
+        self._v_r = self.a_max * self.a_max / (2.0 * self.j_plan)
+        self._d_r = self._v_r * self.a_max / (3.0 * self.j_plan)
+        self._v_r2 = self._v_r * self._v_r
+        self._two_a = 2.0 * self.a_max
+        self._inv_2j_stop = 0.5 / self.j_stop
+        self._two_a2 = 2.0 * self.a_max * self.a_max
+        # The limits per vehicle as plain floats, for the row-by-row step, with the
+        # precomputed braking terms.
+        self._row_consts: list[tuple[float, ...]] = list(
             zip(
                 *(
                     getattr(self, name).tolist()
@@ -322,6 +377,14 @@ class VehicleArrayModel:
                         "a_z_max",
                         "takeoff_speed",
                         "land_speed",
+                        "_v_r",
+                        "_d_r",
+                        "_v_r2",
+                        "_two_a",
+                        "_inv_2j_stop",
+                        "_two_a2",
+                        "spool_up_s",
+                        "land_detect_s",
                     )
                 ),
                 strict=True,
@@ -335,9 +398,15 @@ class VehicleArrayModel:
         self.observer_tau = observer_tau_s
         self.offboard_timeout = offboard_timeout_s
 
-        self.pos = pos
-        self.vel = np.zeros((n, 3))
-        self.acc = np.zeros((n, 3))
+        # The kinematic state: numpy arrays, or (``_rows``, n <= SCALAR_MAX_VEHICLES)
+        # rows of plain floats with the arrays built only when read (``pos`` etc.).
+        self._rows = False
+        self._pos: FloatArray | None = pos
+        self._vel: FloatArray | None = np.zeros((n, 3))
+        self._acc: FloatArray | None = np.zeros((n, 3))
+        self._p: list[tuple[float, float, float]] = []
+        self._v: list[tuple[float, float, float]] = []
+        self._a: list[tuple[float, float, float]] = []
         self.ground_d = pos[:, 2].copy()
         self.mode = np.full(n, _GROUND, dtype=np.int8)
         self.armed = np.zeros(n, dtype=np.bool_)
@@ -437,11 +506,60 @@ class VehicleArrayModel:
 
     def in_air(self) -> BoolArray:
         """Vehicles more than 5 cm above their ground."""
+        if self._rows:
+            ground = self.ground_d.tolist()
+            return np.array([g - p[2] > IN_AIR_M for g, p in zip(ground, self._p, strict=True)])
         return np.asarray(self.ground_d - self.pos[:, 2] > IN_AIR_M)
 
     def in_air_at(self, i: int) -> bool:
         """``in_air()[i]``, without computing every row."""
+        if self._rows:
+            return bool(self.ground_d.item(i) - self._p[i][2] > IN_AIR_M)
         return bool(self.ground_d[i] - self.pos[i, 2] > IN_AIR_M)
+
+    # -- state -------------------------------------------------------------------------
+    # ``pos``, ``vel`` and ``acc`` are (N, 3) arrays. Up to SCALAR_MAX_VEHICLES the
+    # model keeps them as rows of floats and builds the arrays only when read; those
+    # are then read-only (the model, not its reader, changes the state).
+    @property
+    def pos(self) -> FloatArray:
+        """True positions, NED, m (N, 3)."""
+        arr = self._pos
+        if arr is None:
+            arr = self._pos = _frozen(self._p)
+        return arr
+
+    @property
+    def vel(self) -> FloatArray:
+        """True velocities, NED, m/s (N, 3)."""
+        arr = self._vel
+        if arr is None:
+            arr = self._vel = _frozen(self._v)
+        return arr
+
+    @property
+    def acc(self) -> FloatArray:
+        """Accelerations commanded by the autopilots (the disturbance excluded), m/s² (N, 3)."""
+        arr = self._acc
+        if arr is None:
+            arr = self._acc = _frozen(self._a)
+        return arr
+
+    def _set_rows(self, rows: bool) -> None:
+        """Switch how the kinematic state is held (see ``pos``)."""
+        if rows == self._rows:
+            return
+        if rows:
+            self._p = [(r[0], r[1], r[2]) for r in self.pos.tolist()]
+            self._v = [(r[0], r[1], r[2]) for r in self.vel.tolist()]
+            self._a = [(r[0], r[1], r[2]) for r in self.acc.tolist()]
+            self._pos = self._vel = self._acc = None
+        else:
+            self._pos = np.array(self.pos)
+            self._vel = np.array(self.vel)
+            self._acc = np.array(self.acc)
+            self._p, self._v, self._a = [], [], []
+        self._rows = rows
 
     # -- stepping --------------------------------------------------------------------
     def _stop_point(self, idx: npt.NDArray[np.intp]) -> FloatArray:
@@ -476,8 +594,16 @@ class VehicleArrayModel:
             self.est_offset = est_offset_ned
         self.time_s += dt
         self.setpoint_age += dt
-        mode = self.mode
+        rows = self.n <= SCALAR_MAX_VEHICLES
+        if rows != self._rows:
+            self._set_rows(rows)
+        if rows:
+            self._step_rows(dt)
+        else:
+            self._step_arrays(dt)
 
+    def _step_arrays(self, dt: float) -> None:
+        mode = self.mode
         # Offboard failsafe: no setpoint for too long -> HOLD (PX4 COM_OF_LOSS_T).
         counts = np.bincount(mode, minlength=5)
         position = mode == _POSITION
@@ -497,20 +623,7 @@ class VehicleArrayModel:
             return
         else:
             airborne = mode != _GROUND
-        self._fly(dt, position, takeoff, airborne, counts)
-
-    def _fly(
-        self,
-        dt: float,
-        position: BoolArray,
-        takeoff: BoolArray,
-        airborne: BoolArray,
-        counts: npt.NDArray[np.intp],
-    ) -> None:
-        if self.n <= SCALAR_MAX_VEHICLES:
-            self._move_rows(dt, position, takeoff, airborne)
-        else:
-            self._move_arrays(dt, position, takeoff, airborne, counts)
+        self._move_arrays(dt, position, takeoff, airborne, counts)
         self._after_move(dt, takeoff, airborne, counts)
 
     def _disturbance(self, dt: float, airborne: BoolArray) -> FloatArray | None:
@@ -534,61 +647,78 @@ class VehicleArrayModel:
         airborne: BoolArray,
         counts: npt.NDArray[np.intp],
     ) -> None:
-        """The controllers and the integration, for all vehicles at once."""
-        # Every row is computed (cheaper than gathering), rows on the ground are
-        # zeroed at the end.
+        """The controllers and the integration, for all vehicles at once.
+
+        Every row is computed (cheaper than gathering), rows on the ground are zeroed
+        at the end; so where all flying vehicles are alike, a row-wise choice between
+        two values can take the one they need. x and y go as (N, 2) arrays: the same
+        arithmetic per element as two columns, in half the operations.
+        """
         mode = self.mode
         pos, vel, acc = self.pos, self.vel, self.acc
+        dist_est = self.dist_est
+        n_air = self.n - int(counts[_GROUND]) if not counts[_TAKEOFF] else -1
         est = pos + self.est_offset
-        target = np.where(position[:, None], self.cmd_setpoint, self.hold_point)
-        speed_lim = np.where(position, np.minimum(self.cmd_speed, self.peak_speed), 2.0)
+        if counts[_POSITION] == n_air:
+            target = self.cmd_setpoint
+            speed_lim = np.minimum(self.cmd_speed, self.peak_speed)
+        elif counts[_POSITION]:
+            target = np.where(position[:, None], self.cmd_setpoint, self.hold_point)
+            speed_lim = np.where(position, np.minimum(self.cmd_speed, self.peak_speed), 2.0)
+        else:
+            target = self.hold_point
+            speed_lim = np.full(self.n, 2.0)
 
         # -- horizontal -------------------------------------------------------------
-        ex = target[:, 0] - est[:, 0]
-        ey = target[:, 1] - est[:, 1]
-        dist = np.hypot(ex, ey)
-        inv = 1.0 / np.maximum(dist, 1e-9)
-        ux = ex * inv
-        uy = ey * inv
-        vx = vel[:, 0]
-        vy = vel[:, 1]
-        s_close = vx * ux + vy * uy
+        e = target[:, :2] - est[:, :2]
+        dist = np.hypot(e[:, 0], e[:, 1])
+        u = e * (1.0 / np.maximum(dist, 1e-9))[:, None]
+        v2 = vel[:, :2]
+        sv = v2 * u
+        s_close = sv[:, 0] + sv[:, 1]
         # The net acceleration: the part spent against the wind does not move it.
-        a_close = (acc[:, 0] + self.dist_est[:, 0]) * ux + (acc[:, 1] + self.dist_est[:, 1]) * uy
-        v_curve, slope = braking_speed(dist, self.a_max, self.j_plan)
-        linear = self.K_P * dist < v_curve
-        v_curve = np.where(linear, self.K_P * dist, v_curve)
-        slope = np.where(linear, self.K_P, slope)
+        sa = (acc[:, :2] + dist_est) * u
+        a_close = sa[:, 0] + sa[:, 1]
+        v_curve, slope = _braking_speed_pre(
+            dist, self.a_max, self.j_plan, self._v_r, self._d_r, self._v_r2, self._two_a
+        )
+        kpd = self.K_P * dist
+        linear = kpd < v_curve
+        if linear.any():
+            v_curve = np.where(linear, kpd, v_curve)
+            slope = np.where(linear, self.K_P, slope)
         # Must it start braking now to stop at the setpoint, given where its
         # acceleration already is? Then ramp the deceleration up (the jerk limiter
         # does the ramp) until the vehicle meets the braking curve, and follow it.
-        d_stop = stopping_distance_from(s_close, a_close, self.a_max, self.j_stop)
+        d_stop = _stopping_distance_from_pre(
+            s_close, a_close, self.a_max, self.j_stop, self._inv_2j_stop, self._two_a2
+        )
         ramping = (d_stop >= dist) & (s_close > 0.0) & (s_close < v_curve)
         on_curve = v_curve < speed_lim
-        v_des = np.where(ramping, s_close, np.minimum(v_curve, speed_lim))
         # d(v_des)/dt along the curve: the speed it asks for falls as the distance does.
-        ff = np.where(
-            ramping, -self.a_max, np.where(on_curve, -slope * np.maximum(s_close, 0.0), 0.0)
-        )
-        evx = ux * v_des - vx
-        evy = uy * v_des - vy
-        ev = np.hypot(evx, evy)
+        ff = np.where(on_curve, -slope * np.maximum(s_close, 0.0), 0.0)
+        if ramping.any():
+            v_des = np.where(ramping, s_close, np.minimum(v_curve, speed_lim))
+            ff = np.where(ramping, -self.a_max, ff)
+        else:
+            v_des = np.minimum(v_curve, speed_lim)
+        ev = u * v_des[:, None] - v2
+        ev_n = np.hypot(ev[:, 0], ev[:, 1])
         # sqrt(2·j·|e|)/|e| without dividing by zero.
-        gain = np.minimum(np.sqrt(2.0 * self.j_plan / np.maximum(ev, 1e-12)), self.K_V)
-        cx = ux * ff + evx * gain - self.dist_est[:, 0]
-        cy = uy * ff + evy * gain - self.dist_est[:, 1]
-        scale = np.minimum(1.0, self.a_max / np.maximum(np.hypot(cx, cy), 1e-12))
-        dax = cx * scale - acc[:, 0]
-        day = cy * scale - acc[:, 1]
+        gain = np.minimum(np.sqrt(2.0 * self.j_plan / np.maximum(ev_n, 1e-12)), self.K_V)
+        c = u * ff[:, None] + ev * gain[:, None] - dist_est
+        scale = np.minimum(1.0, self.a_max / np.maximum(np.hypot(c[:, 0], c[:, 1]), 1e-12))
+        da = c * scale[:, None] - acc[:, :2]
         jdt = self.jerk * dt
-        scale = np.minimum(1.0, jdt / np.maximum(np.hypot(dax, day), 1e-12))
-        ax = acc[:, 0] + dax * scale
-        ay = acc[:, 1] + day * scale
+        scale = np.minimum(1.0, jdt / np.maximum(np.hypot(da[:, 0], da[:, 1]), 1e-12))
+
+        # -- integrate (horizontal part) ----------------------------------------------
+        new_acc = np.empty_like(acc)
+        np.add(acc[:, :2], da * scale[:, None], out=new_acc[:, :2])
 
         dist_acc = self._disturbance(dt, airborne)
 
         # -- vertical ---------------------------------------------------------------
-        land = mode == _LAND
         up_lim = (
             np.where(takeoff, self.takeoff_speed, self.climb) if counts[_TAKEOFF] else self.climb
         )
@@ -596,116 +726,260 @@ class VehicleArrayModel:
             np.maximum(self.K_Z * (target[:, 2] - est[:, 2]), -up_lim), self.descent
         )
         if counts[_LAND]:
-            vz_des = np.where(land, self.land_speed, vz_des)
-        az = np.minimum(np.maximum(self.K_VZ * (vz_des - vel[:, 2]), -self.a_z_max), self.a_z_max)
+            vz_des = np.where(mode == _LAND, self.land_speed, vz_des)
+        new_acc[:, 2] = np.minimum(
+            np.maximum(self.K_VZ * (vz_des - vel[:, 2]), -self.a_z_max), self.a_z_max
+        )
 
         # -- integrate --------------------------------------------------------------
-        new_acc = np.empty_like(acc)
-        new_acc[:, 0] = ax
-        new_acc[:, 1] = ay
-        new_acc[:, 2] = az
         grounded = ~airborne
-        new_acc[grounded] = 0.0
-        if dist_acc is None:
-            new_vel = vel + new_acc * dt
-        else:
-            new_vel = vel + new_acc * dt
+        some_grounded = n_air != self.n
+        if some_grounded:
+            new_acc[grounded] = 0.0
+        new_vel = vel + new_acc * dt
+        if dist_acc is not None:
             new_vel[:, :2] += dist_acc * dt
-        new_vel[grounded] = 0.0
-        new_pos = pos + new_vel * dt
-        self.acc = new_acc
-        self.vel = new_vel
-        self.pos = new_pos
+        if some_grounded:
+            new_vel[grounded] = 0.0
+        self._acc = new_acc
+        self._vel = new_vel
+        self._pos = pos + new_vel * dt
 
-    def _move_rows(
-        self, dt: float, position: BoolArray, takeoff: BoolArray, airborne: BoolArray
-    ) -> None:
-        """``_move_arrays`` vehicle by vehicle in plain floats: the same control laws,
-        cheaper for a few vehicles than ~150 array operations. (Equal to rounding:
-        ``math.hypot`` and ``math.cbrt`` may differ from numpy's in the last bit.)"""
-        pos, vel, acc = self.pos.tolist(), self.vel.tolist(), self.acc.tolist()
+    def _step_rows(self, dt: float) -> None:
+        """``_step_arrays`` vehicle by vehicle in plain floats: the same control laws,
+        cheaper for a few vehicles than ~100 array operations. (Equal to rounding:
+        ``math.hypot`` and ``math.cbrt`` may differ from numpy's in the last bit.)
+
+        ``min``/``max`` are written out as conditional expressions that pick the same
+        operand as the builtins (``max(x, c)`` is ``c if c > x else x``), and
+        ``np.minimum(x, 0.0)`` as ``x if not x >= 0.0 else 0.0``.
+        """
+        n = self.n
+        modes = self.mode.tolist()
+        # Offboard failsafe: no setpoint for too long -> HOLD (PX4 COM_OF_LOSS_T).
+        if _POSITION in modes:
+            timeout = self.offboard_timeout
+            ages = self.setpoint_age.tolist()
+            lost = [i for i in range(n) if modes[i] == _POSITION and ages[i] > timeout]
+            if lost:
+                mask = np.zeros(n, dtype=np.bool_)
+                mask[lost] = True
+                self._enter_hold(mask)
+                modes = self.mode.tolist()
+        consts = self._row_consts
+        if _TAKEOFF in modes:
+            timers = self.mode_timer
+            flying = []
+            for i in range(n):
+                m = modes[i]
+                if m == _TAKEOFF:
+                    t = timers.item(i) + dt
+                    timers[i] = t
+                    flying.append(not t < consts[i][16])
+                else:
+                    flying.append(m != _GROUND)
+            if True not in flying:
+                return
+        elif modes.count(_GROUND) == n:
+            return
+        else:
+            flying = [m != _GROUND for m in modes]
+
+        pos, vel, acc = self._p, self._v, self._a
         off = self.est_offset.tolist()
         dist_est = self.dist_est.tolist()
-        lim = self._limit_rows
+        setpoints = self.cmd_setpoint.tolist() if _POSITION in modes else None
+        speeds = self.cmd_speed.tolist()
+        holds = self.hold_point.tolist()
         k_p, k_v, k_z, k_vz = self.K_P, self.K_V, self.K_Z, self.K_VZ
-        flying = airborne.tolist()
-        in_position = position.tolist()
-        taking_off = takeoff.tolist()
-        modes = self.mode.tolist()
-        new_acc = [[0.0, 0.0, 0.0] for _ in range(self.n)]
-        for i in range(self.n):
+        zero = (0.0, 0.0, 0.0)
+        new_acc: list[tuple[float, float, float]] = []
+        for i in range(n):
             if not flying[i]:
+                new_acc.append(zero)
                 continue
-            a_max, jerk, j_plan, j_stop, peak, climb, descent, a_z_max, tko_speed, land_speed = lim[
-                i
-            ]
-            p, v, a, o, de = pos[i], vel[i], acc[i], off[i], dist_est[i]
-            if in_position[i]:
-                target = self.cmd_setpoint[i].tolist()
-                speed_lim = min(float(self.cmd_speed[i]), peak)
+            (
+                a_max,
+                jerk,
+                j_plan,
+                j_stop,
+                peak,
+                climb,
+                descent,
+                a_z_max,
+                tko_speed,
+                land_speed,
+                _v_r,
+                d_r,
+                v_r2,
+                two_a,
+                inv_2j,
+                two_a2,
+                _,
+                _,
+            ) = consts[i]
+            m = modes[i]
+            p0, p1, p2 = pos[i]
+            v0, v1, v2 = vel[i]
+            a0, a1, _ = acc[i]
+            o = off[i]
+            de0, de1 = dist_est[i]
+            if m == _POSITION and setpoints is not None:
+                t0, t1, t2 = setpoints[i]
+                speed_lim = speeds[i]
+                if peak < speed_lim:
+                    speed_lim = peak
             else:
-                target = self.hold_point[i].tolist()
+                t0, t1, t2 = holds[i]
                 speed_lim = 2.0
-            est_x, est_y, est_z = p[0] + o[0], p[1] + o[1], p[2] + o[2]
+            est_z = p2 + o[2]
 
             # -- horizontal (see _move_arrays) ------------------------------------------
-            ex = target[0] - est_x
-            ey = target[1] - est_y
+            ex = t0 - (p0 + o[0])
+            ey = t1 - (p1 + o[1])
             dist = math.hypot(ex, ey)
-            inv = 1.0 / max(dist, 1e-9)
+            inv = 1.0 / (1e-9 if 1e-9 > dist else dist)
             ux = ex * inv
             uy = ey * inv
-            vx, vy = v[0], v[1]
-            s_close = vx * ux + vy * uy
-            a_close = (a[0] + de[0]) * ux + (a[1] + de[1]) * uy
-            v_curve, slope = _braking_speed_1(dist, a_max, j_plan)
+            s_close = v0 * ux + v1 * uy
+            # braking_speed(dist, a_max, j_plan)
+            d = 1e-12 if 1e-12 > dist else dist
+            if d <= d_r:
+                tau = math.cbrt(6.0 * d / j_plan)
+                v_curve = 0.5 * j_plan * tau * tau
+                slope = 2.0 / tau
+            else:
+                v_curve = math.sqrt(v_r2 + two_a * (d - d_r))
+                slope = a_max / (1e-12 if 1e-12 > v_curve else v_curve)
             if k_p * dist < v_curve:
                 v_curve, slope = k_p * dist, k_p
-            d_stop = _stopping_distance_from_1(s_close, a_close, a_max, j_stop)
-            ramping = d_stop >= dist and 0.0 < s_close < v_curve
+            ramping = False
+            if 0.0 < s_close < v_curve:
+                # stopping_distance_from(s_close, a_close, a_max, j_stop) >= dist?
+                b = -((a0 + de0) * ux + (a1 + de1) * uy)
+                if a_max < b:
+                    b = a_max
+                b2 = b * b
+                if s_close >= (two_a2 - b2) * inv_2j:
+                    pk = a_max
+                else:
+                    pk = j_stop * s_close + 0.5 * b2
+                    pk = math.sqrt(0.0 if 0.0 > pk else pk)
+                if b > pk:
+                    pk = b
+                if 1e-9 > pk:
+                    pk = 1e-9
+                pk2 = pk * pk
+                t1_ = (pk - b) / j_stop
+                s1 = s_close - (pk2 - b2) * inv_2j
+                s2 = pk2 * inv_2j
+                dd = t1_ * (s_close - t1_ * (0.5 * b + j_stop * t1_ / 6.0)) + (
+                    s1 * s1 - s2 * s2
+                ) / (2.0 * pk)
+                dd += pk2 * pk * inv_2j * inv_2j * (2.0 / 3.0)
+                ramping = (0.0 if 0.0 > dd else dd) >= dist
             if ramping:
                 v_des, ff = s_close, -a_max
             else:
-                v_des = min(v_curve, speed_lim)
-                ff = -slope * max(s_close, 0.0) if v_curve < speed_lim else 0.0
-            evx = ux * v_des - vx
-            evy = uy * v_des - vy
+                if v_curve < speed_lim:
+                    v_des = v_curve
+                    ff = -slope * (0.0 if 0.0 > s_close else s_close)
+                else:
+                    v_des = speed_lim
+                    ff = 0.0
+            evx = ux * v_des - v0
+            evy = uy * v_des - v1
             ev = math.hypot(evx, evy)
-            gain = min(math.sqrt(2.0 * j_plan / max(ev, 1e-12)), k_v)
-            cx = ux * ff + evx * gain - de[0]
-            cy = uy * ff + evy * gain - de[1]
-            scale = min(1.0, a_max / max(math.hypot(cx, cy), 1e-12))
-            dax = cx * scale - a[0]
-            day = cy * scale - a[1]
-            scale = min(1.0, jerk * dt / max(math.hypot(dax, day), 1e-12))
+            gain = math.sqrt(2.0 * j_plan / (1e-12 if 1e-12 > ev else ev))
+            if k_v < gain:
+                gain = k_v
+            cx = ux * ff + evx * gain - de0
+            cy = uy * ff + evy * gain - de1
+            h = math.hypot(cx, cy)
+            scale = a_max / (1e-12 if 1e-12 > h else h)
+            if 1.0 < scale:
+                scale = 1.0
+            dax = cx * scale - a0
+            day = cy * scale - a1
+            h = math.hypot(dax, day)
+            scale = jerk * dt / (1e-12 if 1e-12 > h else h)
+            if 1.0 < scale:
+                scale = 1.0
 
             # -- vertical -------------------------------------------------------------
-            if modes[i] == _LAND:
+            if m == _LAND:
                 vz_des = land_speed
             else:
-                up_lim = tko_speed if taking_off[i] else climb
-                vz_des = min(max(k_z * (target[2] - est_z), -up_lim), descent)
-            az = min(max(k_vz * (vz_des - v[2]), -a_z_max), a_z_max)
-            new_acc[i] = [a[0] + dax * scale, a[1] + day * scale, az]
+                up_lim = -tko_speed if m == _TAKEOFF else -climb
+                vz_des = k_z * (t2 - est_z)
+                if up_lim > vz_des:
+                    vz_des = up_lim
+                if descent < vz_des:
+                    vz_des = descent
+            az = k_vz * (vz_des - v2)
+            if -a_z_max > az:
+                az = -a_z_max
+            if a_z_max < az:
+                az = a_z_max
+            new_acc.append((a0 + dax * scale, a1 + day * scale, az))
 
-        dist_acc = self._disturbance(dt, airborne)
-        gusts = dist_acc.tolist() if dist_acc is not None else None
-        new_vel = []
-        new_pos = []
-        for i in range(self.n):
-            a, v, p = new_acc[i], vel[i], pos[i]
-            if flying[i]:
-                nv = [v[0] + a[0] * dt, v[1] + a[1] * dt, v[2] + a[2] * dt]
-                if gusts is not None:
-                    nv[0] += gusts[i][0] * dt
-                    nv[1] += gusts[i][1] * dt
-            else:
-                nv = [0.0, 0.0, 0.0]
-            new_vel.append(nv)
-            new_pos.append([p[0] + nv[0] * dt, p[1] + nv[1] * dt, p[2] + nv[2] * dt])
-        self.acc = np.array(new_acc)
-        self.vel = np.array(new_vel)
-        self.pos = np.array(new_pos)
+        gusts = None
+        if self.gust_std > 0 or self.wind.any():
+            dist_acc = self._disturbance(dt, np.array(flying))
+            if dist_acc is not None:
+                gusts = dist_acc.tolist()
+        ground = self.ground_d.tolist()
+        new_vel: list[tuple[float, float, float]] = []
+        new_pos: list[tuple[float, float, float]] = []
+        for i in range(n):
+            p0, p1, p2 = pos[i]
+            if not flying[i]:
+                new_vel.append(zero)
+                new_pos.append((p0 + 0.0, p1 + 0.0, p2 + 0.0))
+                continue
+            a0, a1, a2 = new_acc[i]
+            v0, v1, v2 = vel[i]
+            v0 = v0 + a0 * dt
+            v1 = v1 + a1 * dt
+            v2 = v2 + a2 * dt
+            if gusts is not None:
+                g = gusts[i]
+                v0 += g[0] * dt
+                v1 += g[1] * dt
+            p2 = p2 + v2 * dt
+            m = modes[i]
+            g_d = ground[i]
+            # Ground contact: nothing sinks below its ground.
+            below = p2 >= g_d
+            if below:
+                p2 = g_d
+                v2 = v2 if not v2 >= 0.0 else 0.0
+                a2 = a2 if not a2 >= 0.0 else 0.0
+            p = (p0 + v0 * dt, p1 + v1 * dt, p2)
+            if m == _LAND:
+                if below:
+                    t = self.mode_timer.item(i) + dt
+                    self.mode_timer[i] = t
+                    if t >= consts[i][17]:
+                        # Touch-down detected.
+                        self.mode[i] = _GROUND
+                        self.dist_est[i] = 0.0
+                        self.hold_point[i] = p
+                        new_acc[i] = zero
+                        new_vel.append(zero)
+                        new_pos.append(p)
+                        continue
+                else:
+                    self.mode_timer[i] = 0.0
+            elif m == _TAKEOFF and abs(p2 + off[i][2] - holds[i][2]) < self.TAKEOFF_REACHED_M:
+                # Take-off ends at the altitude, hovering.
+                if _slower_than(v0, v1, v2, 0.2):
+                    self.mode[i] = _HOLD
+            new_acc[i] = (a0, a1, a2)
+            new_vel.append((v0, v1, v2))
+            new_pos.append(p)
+        self._p, self._v, self._a = new_pos, new_vel, new_acc
+        self._pos = self._vel = self._acc = None
 
     def _after_move(
         self, dt: float, takeoff: BoolArray, airborne: BoolArray, counts: npt.NDArray[np.intp]
@@ -744,6 +1018,26 @@ class VehicleArrayModel:
             )
             if reached.any():
                 mode[reached] = _HOLD
+
+
+def _frozen(rows: list[tuple[float, float, float]]) -> FloatArray:
+    arr = np.array(rows, dtype=np.float64)
+    arr.flags.writeable = False
+    return arr
+
+
+def _slower_than(vx: float, vy: float, vz: float, limit: float) -> bool:
+    """``sqrt(einsum(v, v)) < limit`` as the array step computes it.
+
+    einsum's sum of three squares may round differently from a plain sum, so only a
+    speed clearly away from the limit is decided in floats; one within rounding of it
+    goes to numpy itself.
+    """
+    speed = math.sqrt(vx * vx + vy * vy + vz * vz)
+    if abs(speed - limit) > 1e-9:
+        return speed < limit
+    v = np.array([[vx, vy, vz]])
+    return bool(np.sqrt(np.einsum("ij,ij->i", v, v))[0] < limit)
 
 
 @dataclass(frozen=True, slots=True)
