@@ -100,6 +100,12 @@ class World(ConfigModel):
     """Run seed used when the command line gives none."""
     origin: GeoPoint = DEFAULT_ORIGIN
     """Geodetic origin of the NED frame (simulated GPS fixes and the wire format)."""
+    setpoint_hz: Annotated[Number, Field(ge=10, le=100)] | None = None
+    """Rate of the agents' offboard setpoint stream in the simulator; none: the planner's
+    rate (10 Hz by default), at least 10 Hz. The simulated autopilot latches the latest
+    setpoint and the planner renews it once per tick, so a faster stream would change
+    nothing but the cost. (A profile's agent streams at 20 Hz, for margin over PX4's
+    2 Hz minimum on a real, lossy MAVLink link.)"""
 
 
 Probability = Annotated[Number, Field(ge=0.0, le=1.0)]

@@ -112,6 +112,11 @@ async def simulate(
             flock=u.flock,
             safety=SafetyLimits(geofence_radius_m=10_000.0, max_altitude_m=p.altitude_m + 50.0),
             logging=LogSettings(dir=log_dir, console=False),
+            setpoint_hz=(
+                float(w.setpoint_hz)
+                if w.setpoint_hz is not None
+                else max(10.0, 1.0 / p.planner_period_s)
+            ),
         )
         vehicle = faults.vehicle(u.id, world.vehicle(k))
         radio = faults.radio(u.id, world.radio(k))
