@@ -38,6 +38,10 @@ T = TypeVar("T")
 #: with no FLOCAM accepted, mean this UAV cannot be heard (or hear) — ALARM.
 CLOCK_CHECK_WINDOW_S = 5.0
 CLOCK_CHECK_MIN_REJECTED = 3
+#: How often the supervisor looks at the clock check, s (the other checks: every tick).
+CLOCK_CHECK_PERIOD_S = 1.0
+#: The supervisor's tick, s.
+SUPERVISOR_PERIOD_S = 0.1
 
 
 class _Alarm(Exception):
@@ -598,22 +602,27 @@ class Agent:
     async def _supervisor(self) -> None:
         S, lim = MissionState, self.cfg.safety
         clock_window: list[tuple[float, int, int]] = []
+        next_clock_check = -math.inf
         while True:
-            await asyncio.sleep(0.1)
+            await asyncio.sleep(SUPERVISOR_PERIOD_S)
             state = self.mission.state
             if state in (S.ALARM, S.DONE, S.IDLE):
                 continue
             if not self.radio.healthy:
                 self.alarm("radio unhealthy")
                 continue
-            clock = self._clock_suspect(clock_window)
-            if clock is not None:
-                self.alarm(clock)
-                continue
+            now = self.now()
+            if now >= next_clock_check:
+                # A wrong clock is a standing condition judged over seconds: once a
+                # second is soon enough, and the window stays a few samples long.
+                next_clock_check = now + CLOCK_CHECK_PERIOD_S
+                clock = self._clock_suspect(clock_window)
+                if clock is not None:
+                    self.alarm(clock)
+                    continue
             t = self.telem
             if t is None:
                 continue
-            now = self.now()
             if not t.link_ok:
                 self.alarm("vehicle link lost")
             elif now - t.time_s > lim.telemetry_stale_s:
