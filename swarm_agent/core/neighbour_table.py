@@ -115,6 +115,13 @@ def neighbour_state_from_flocam(
     Velocity and acceleration are used as sent: NED axes of two origins a few km apart
     differ by well under a milliradian.
     """
+    return _state_from_flocam(msg, origin, received_s)
+
+
+@functools.lru_cache(maxsize=256)
+def _state_from_flocam(msg: Flocam, origin: Origin, received_s: float) -> NeighbourState:
+    # Memoised (a pure function of frozen values): in the simulator every receiver of a
+    # broadcast converts the very same message at the very same instant.
     north, east, down = _to_ned(origin, msg.lat_deg, msg.lon_deg, msg.alt_amsl_m)
     goal: tuple[float, float] | None = None
     if msg.goal_lat_deg is not None and msg.goal_lon_deg is not None:
