@@ -133,8 +133,11 @@ def test_fly_a_fleet_over_ssh(netns_lab: Lab, tmp_path: Path) -> None:
     rc, results = fleet(lab, "start", str(path))
     assert rc == 0, results
 
-    res = wait_for(lab, path, names, lambda r: r["final_state"] == "DONE")
-    assert all(r["ok"] and r["process"] == "exited" for r in res.values()), res
+    # DONE is logged before the agent closes its links and exits: wait for both.
+    res = wait_for(
+        lab, path, names, lambda r: r["final_state"] == "DONE" and r["process"] == "exited"
+    )
+    assert all(r["ok"] for r in res.values()), res
     # Every agent heard the others across the bridge.
     assert all(r["frames_received"] > 0 for r in res.values()), res
 

@@ -127,7 +127,18 @@ async def test_killed_agent_leaves_its_uav_holding_and_the_other_flies_on(
     print(f"\nUAV 1 states: {dict(zip(names.tolist(), counts.tolist(), strict=True))}")
     if autopilot == "sim" or held.sum() > 40:
         assert held.sum() > 40
-        north = traj.north_m[held, 0][30:]  # once stopped (braking takes about 2 s)
-        assert np.ptp(north) < 1.0
+        # Once stopped it stays: judged on the autopilot's own records (the trajectory
+        # interpolates across gaps in them, which a loaded machine makes).
+        hold = np.asarray(
+            [
+                v
+                for t, v, mode in zip(truth.t, truth.values, truth.modes, strict=True)
+                if mode == "HOLD" and t > killed_s
+            ]
+        )
+        stopped = np.flatnonzero(np.hypot(hold[:, 3], hold[:, 4]) < 0.2)
+        assert stopped.size, hold[:, 3:]
+        assert len(hold) - stopped[0] > 20
+        assert np.ptp(hold[stopped[0] :, 0]) < 1.0
         assert (traj.down_m[held, 0] < -3.0).all()  # still in the air: it holds
     assert min_true_distance(traj) >= SAFETY_M
