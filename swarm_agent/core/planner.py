@@ -36,6 +36,8 @@ from swarm_agent.core.vec import EPS, ZERO, cos_sim, rot_right, unit
 
 __all__ = [
     "BLOCKING_SIMILARITY",
+    "SLIDE_SPEED_MPS",
+    "SLIDE_STEP_SHARE",
     "VECTORISE_THRESHOLD",
     "Decision",
     "RiskyNeighbour",
@@ -55,6 +57,23 @@ AHEAD_COS = 0.1
 #: (the leader pulled back by the last member, each follower blocked by the step rule
 #: behind a member closer than desired) then waits for ever.
 REFLECTED_SPEED_FLOOR = 0.2
+
+#: A flock member ahead that blocks the flight step (4.33–4.36) to less than this share of
+#: the normal step is slid past: the UAV flies along the tangent of that member (its
+#: right-hand side when the member is dead ahead), which does not bring the two closer.
+#: Not while avoiding a collision: the tangent may point at the risky neighbour.
+#: Without it three members strung out in a file deadlock: the last is attracted to the
+#: leader (beyond the maximum flock distance) straight through the middle one, which
+#: blocks its step; the middle one is blocked by the leader; the leader waits for the
+#: last one (4.38). fl3 at 2 m/s, range 2.5 m: 77 s for the 40 m (ideal GPS), most of it
+#: at the reflected speed floor.
+SLIDE_STEP_SHARE = 0.25
+#: The speed of a slide (m/s, or max speed if lower). Slides at full speed, with GPS
+#: errors of a metre on each UAV, brought members under the minimum flock distance more
+#: often at 2–3 m/s; at 0.5 m/s the chapter-5 flocking rows (10 seeds each) have fewer
+#: such runs than without sliding (measured GPS: 29 against 43 of 170; ideal GPS: the
+#: same), at 1 m/s more (36, and with ideal GPS fl3 at 2 m/s, range 2.5 m: all 10).
+SLIDE_SPEED_MPS = 0.5
 
 #: Blocking test (4.6): the repulsion blocks the goal when cos_sim(F_rep, F_goal) ≤ this.
 BLOCKING_SIMILARITY = -0.7
@@ -123,6 +142,8 @@ class Decision:
     """Inside the virtual street (4.28); None when not flocking."""
     reflected: bool
     """The direction pointed backwards and was reflected (4.30–4.32)."""
+    slid: bool = False
+    """A flock member ahead blocked the step and the UAV slid past it (SLIDE_STEP_SHARE)."""
 
     def to_log_dict(self) -> dict[str, Any]:
         """A JSON-friendly dict: vectors as [north, east] lists, risky as a list of dicts."""
@@ -147,6 +168,7 @@ class Decision:
             "f_flock_goal_ne": list(self.f_flock_goal_ne),
             "in_street": self.in_street,
             "reflected": self.reflected,
+            "slid": self.slid,
         }
 
 
@@ -250,6 +272,7 @@ def decide(
     max_speed = params.max_speed_mps
     speed = max_speed
     reflected = False
+    slid = False
     in_street: bool | None = None
     f_members = ZERO
     f_flock_goal = ZERO
@@ -299,10 +322,21 @@ def decide(
 
         # Flight step: do not come closer than the desired distance to members ahead (4.33–4.36).
         if members:
-            if member_arr is not None:
-                member_step = _member_step_np(member_arr, direction, params)
-            else:
-                member_step = _member_step_py(members, direction, params)
+            member_step, blocker = _member_step(members, member_arr, direction, params)
+            if member_step < SLIDE_STEP_SHARE * step and blocker is not None and not av.risky:
+                # Slide past the member that blocks (SLIDE_STEP_SHARE).
+                bx, by = blocker
+                k = direction[0] * bx + direction[1] * by
+                tx, ty = direction[0] - k * bx, direction[1] - k * by
+                if math.hypot(tx, ty) < 0.05:
+                    tx, ty = -by, bx  # dead ahead: pass on its right (R(90°)·u)
+                tangent = unit((tx, ty))
+                slide_step, _ = _member_step(members, member_arr, tangent, params)
+                if slide_step > member_step:
+                    direction = tangent
+                    member_step = slide_step
+                    slid = True
+                    speed = min(speed, SLIDE_SPEED_MPS)
             if member_step < step:
                 step = member_step
 
@@ -341,6 +375,7 @@ def decide(
         f_flock_goal_ne=f_flock_goal,
         in_street=in_street,
         reflected=reflected,
+        slid=slid,
     )
 
 
@@ -424,12 +459,26 @@ def _members_py(
     return _Members((sx, sy), f_max, (ax, ay))
 
 
+def _member_step(
+    members: Sequence[NeighbourEstimate],
+    member_arr: np.ndarray | None,
+    direction: Vec2,
+    params: BehaviourParams,
+) -> tuple[float, Vec2 | None]:
+    """The flight step members ahead allow along ``direction``, and unit(member − me) of
+    the member that sets it (None when no member is ahead)."""
+    if member_arr is not None:
+        return _member_step_np(member_arr, direction, params)
+    return _member_step_py(members, direction, params)
+
+
 def _member_step_py(
     members: Sequence[NeighbourEstimate], direction: Vec2, params: BehaviourParams
-) -> float:
+) -> tuple[float, Vec2 | None]:
     desired = params.desired_flock_distance_m
     nx, ny = direction
     best = math.inf
+    blocker: Vec2 | None = None
     for m in members:
         ox, oy = m.offset_ne
         h = math.hypot(ox, oy)
@@ -440,7 +489,8 @@ def _member_step_py(
             s = (m.distance_m - desired) / c
             if s < best:
                 best = s
-    return best if best > 0.0 else 0.0
+                blocker = (-ox / h, -oy / h)
+    return (best if best > 0.0 else 0.0), blocker
 
 
 # --- numpy path ------------------------------------------------------------------------
@@ -512,13 +562,19 @@ def _members_np(
     )
 
 
-def _member_step_np(a: np.ndarray, direction: Vec2, params: BehaviourParams) -> float:
+def _member_step_np(
+    a: np.ndarray, direction: Vec2, params: BehaviourParams
+) -> tuple[float, Vec2 | None]:
     ox, oy, d = a[:, 0], a[:, 1], a[:, 2]
     h = np.hypot(ox, oy)
     ok = h >= EPS
-    c = -(direction[0] * ox + direction[1] * oy) / np.where(ok, h, 1.0)
+    hs = np.where(ok, h, 1.0)
+    c = -(direction[0] * ox + direction[1] * oy) / hs
     front = ok & (c > AHEAD_COS)
     if not front.any():
-        return math.inf
-    best = float(np.min((d[front] - params.desired_flock_distance_m) / c[front]))
-    return best if best > 0.0 else 0.0
+        return math.inf, None
+    steps = np.where(front, (d - params.desired_flock_distance_m) / np.where(front, c, 1.0), np.inf)
+    i = int(np.argmin(steps))
+    best = float(steps[i])
+    blocker = (float(-ox[i] / hs[i]), float(-oy[i] / hs[i]))
+    return (best if best > 0.0 else 0.0), blocker

@@ -380,9 +380,12 @@ def test_smallest_flight_step_wins() -> None:
     # The goal distance wins when it is the smallest.
     d = decide(own(me, flock=1), (0.1, 0.0), [], P, 0)
     assert d.flight_step_m == pytest.approx(0.1)
-    # A member ahead closer than desired stops the UAV (step clamped at 0).
+    # A member dead ahead closer than desired: step 0 straight on, so the UAV slides past
+    # it on its right (SLIDE_STEP_SHARE), along the tangent: no closer to it.
     d = decide(own(me, flock=1), (100.0, 0.0), [nb(4, (6.0, 0.0), me, flock=1)], P, 0)
-    assert d.flight_step_m == 0.0
+    assert d.slid
+    assert d.direction_ne == pytest.approx((0.0, 1.0))
+    assert d.flight_step_m == pytest.approx(flight_step_m(P))
 
 
 def test_members_behind_do_not_limit_the_step() -> None:

@@ -1,5 +1,5 @@
-"""The two places where this planner departs from a literal reading of SPEC §5 to
-keep flocks from deadlocking (see AHEAD_COS and REFLECTED_SPEED_FLOOR)."""
+"""The places where this planner departs from a literal reading of SPEC §5 to keep
+flocks from deadlocking (see AHEAD_COS, REFLECTED_SPEED_FLOOR and SLIDE_STEP_SHARE)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,13 @@ import math
 
 from swarm_agent.core.neighbours import NeighbourEstimate, OwnState
 from swarm_agent.core.params import BehaviourParams
-from swarm_agent.core.planner import AHEAD_COS, REFLECTED_SPEED_FLOOR, decide
+from swarm_agent.core.planner import (
+    AHEAD_COS,
+    REFLECTED_SPEED_FLOOR,
+    SLIDE_SPEED_MPS,
+    SLIDE_STEP_SHARE,
+    decide,
+)
 
 P = BehaviourParams()  # desired flock distance 7 m, max 12 m
 
@@ -31,12 +37,60 @@ def test_a_member_abreast_a_hair_inside_the_desired_distance_does_not_freeze_me(
     beside = member(2, (0.3, 6.95), me)
     d = decide(OwnState(1, me, (0.0, 0.0), flock=1), (40.0, 0.0), [beside], P, 0.0)
     assert d.flight_step_m > 1.0
-    # The same member clearly ahead (θ ≈ 45°) does limit the step to 0.
+    assert not d.slid
+    # The same member clearly ahead (θ ≈ 45°) blocks the way on (step 0): I slide past it
+    # along its tangent, which does not bring us closer.
     ahead = member(2, (4.9, 4.9), me)
     assert math.hypot(4.9, 4.9) < P.desired_flock_distance_m
     d = decide(OwnState(1, me, (0.0, 0.0), flock=1), (40.0, 0.0), [ahead], P, 0.0)
-    assert d.flight_step_m == 0.0
+    assert d.slid
+    u = (4.9 / math.hypot(4.9, 4.9), 4.9 / math.hypot(4.9, 4.9))
+    assert abs(d.direction_ne[0] * u[0] + d.direction_ne[1] * u[1]) < 1e-9
+    assert d.flight_step_m > 1.0
     assert AHEAD_COS < math.cos(math.radians(45))
+
+
+def test_the_last_of_a_file_of_three_slides_past_the_middle_one_on_its_right() -> None:
+    # Flying north in a file: middle member 7 m ahead (desired), leader 14 m ahead. The
+    # leader pulls me straight through the middle one, which blocks my step (0).
+    me = (0.0, 0.0)
+    members = [member(2, (7.0, 0.0), me), member(3, (14.0, 0.0), me)]
+    for vectorise in (False, True):
+        d = decide(
+            OwnState(1, me, (0.0, 0.0), flock=1), (60.0, 0.0), members, P, 0.0, vectorise=vectorise
+        )
+        assert d.slid
+        assert d.direction_ne[1] > 0.99  # east: the right-hand side of the middle one
+        assert d.flight_step_m > SLIDE_STEP_SHARE * 2.0
+        # Slides are slow (max speed 2 m/s here).
+        assert P.max_speed_mps > SLIDE_SPEED_MPS
+        assert d.speed_mps == SLIDE_SPEED_MPS
+    # Not sliding: full speed.
+    d = decide(OwnState(1, me, (0.0, 0.0), flock=1), (60.0, 0.0), members[1:], P, 0.0)
+    assert not d.slid
+    assert d.speed_mps == P.max_speed_mps
+
+
+def test_no_slide_while_avoiding_a_collision() -> None:
+    me = (0.0, 0.0)
+    other = NeighbourEstimate(
+        id=9,
+        flock=0,
+        position_ne=(0.0, 9.0),
+        velocity_ne=(0.0, -1.0),
+        estimated_position_ne=(0.0, 8.0),
+        offset_ne=(0.0, -8.0),
+        distance_m=8.0,
+    )
+    d = decide(
+        OwnState(1, me, (0.0, 0.0), flock=1),
+        (60.0, 0.0),
+        [member(2, (6.0, 0.0), me), other],
+        P,
+        0.0,
+    )
+    assert d.risky
+    assert not d.slid
 
 
 def test_a_leader_pulled_straight_back_still_creeps_forward() -> None:
