@@ -11,8 +11,10 @@ Rows:
 Rows of up to 16 UAVs report the fastest of three runs.
 - A per-component profile (cProfile, tottime grouped by module) of the 4- and
   100-UAV rows, run separately so it does not slow the timed rows.
-- The chapter-5 grid (``scenarios/grids/chapter5.toml``) with one repetition on
-  all cores, extrapolated to the 30 repetitions of the real sweep: an *estimate*.
+- The chapter-5 grid (``scenarios/grids/chapter5.toml``) with three repetitions on
+  all cores, extrapolated to the 30 repetitions of the real sweep: an *estimate* (one
+  repetition alone overestimates: its longest runs finish one by one at the end, with a
+  core idle). The real thing: ``swarm-agent sweep scenarios/grids/chapter5.toml``.
 
 Run: ``.venv/bin/python bench/run.py bench_sim`` (``bench_sim quick`` skips the
 1000-UAV row and the sweep).
@@ -38,6 +40,7 @@ SPACING_M = 10.0
 #: (UAVs, duration limit s): small swarms fly the whole crossing, large ones a slice.
 ROWS = ((4, 120.0), (16, 180.0), (100, 30.0), (1000, 15.0))
 SWEEP_REPEAT = 30
+SWEEP_SAMPLE_REPEAT = 3
 
 
 def circle_scenario(n: int, duration_s: float) -> Scenario:
@@ -113,23 +116,23 @@ def profile_summary(scenario: Scenario) -> str:
 
 
 def sweep_estimate() -> None:
-    """Chapter-5 grid once on all cores; extrapolated to ×30."""
+    """Chapter-5 grid × SWEEP_SAMPLE_REPEAT on all cores; extrapolated to ×30."""
     from swarm_agent.sim.sweep import load_grid, run_sweep
 
     grid = load_grid(ROOT / "scenarios" / "grids" / "chapter5.toml")
     jobs = os.cpu_count() or 1
     with tempfile.TemporaryDirectory() as out:
         t0 = time.perf_counter()
-        result = run_sweep(grid, out, repeat=1, jobs=jobs, progress=False)
+        result = run_sweep(grid, out, repeat=SWEEP_SAMPLE_REPEAT, jobs=jobs, progress=False)
         wall = time.perf_counter() - t0
     runs = result.ran
     print(
-        f"chapter-5 grid ×1: {runs} runs on {jobs} cores in {wall:.1f} s "
+        f"chapter-5 grid ×{SWEEP_SAMPLE_REPEAT}: {runs} runs on {jobs} cores in {wall:.1f} s "
         f"({wall / max(runs, 1) * jobs:.2f} s per run per core, {result.failed} failed)"
     )
+    total = wall * SWEEP_REPEAT / SWEEP_SAMPLE_REPEAT
     print(
-        f"ESTIMATE chapter-5 × {SWEEP_REPEAT}: {wall * SWEEP_REPEAT:.0f} s "
-        f"({wall * SWEEP_REPEAT / 60:.1f} min; target ≤ 5 min)"
+        f"ESTIMATE chapter-5 × {SWEEP_REPEAT}: {total:.0f} s ({total / 60:.1f} min; target ≤ 5 min)"
     )
 
 
