@@ -35,6 +35,8 @@ from swarm_agent.core.params import BehaviourParams
 from swarm_agent.core.vec import EPS, ZERO, cos_sim, rot_right, unit
 
 __all__ = [
+    "APPROACH_SHARE",
+    "APPROACH_SPEED_MPS",
     "BLOCKING_SIMILARITY",
     "SLIDE_SPEED_MPS",
     "SLIDE_STEP_SHARE",
@@ -74,6 +76,15 @@ SLIDE_STEP_SHARE = 0.25
 #: such runs than without sliding (measured GPS: 29 against 43 of 170; ideal GPS: the
 #: same), at 1 m/s more (36, and with ideal GPS fl3 at 2 m/s, range 2.5 m: all 10).
 SLIDE_SPEED_MPS = 0.5
+
+#: A flock member ahead that is itself moving towards me faster than APPROACH_SPEED_MPS
+#: closes the gap too: my flight step to the desired distance from it (4.33–4.36) is only
+#: APPROACH_SHARE of that gap. Taken literally the rule gives each of two members
+#: converging the whole gap, and they end up well inside the desired distance (fl2 at
+#: 3 m/s, range 5 m: runs under the 2 m flock minimum 20 % → 0 %, and over the chapter-5
+#: flocking rows, 10 seeds each, 29 → 18 of 170; with ideal GPS 21 → 9 of 60).
+APPROACH_SHARE = 0.5
+APPROACH_SPEED_MPS = 0.1
 
 #: Blocking test (4.6): the repulsion blocks the goal when cos_sim(F_rep, F_goal) ≤ this.
 BLOCKING_SIMILARITY = -0.7
@@ -487,6 +498,8 @@ def _member_step_py(
         c = -(nx * ox + ny * oy) / h  # cos of the angle between n and member − me
         if c > AHEAD_COS:
             s = (m.distance_m - desired) / c
+            if s > 0.0 and (m.velocity_ne[0] * ox + m.velocity_ne[1] * oy) / h > APPROACH_SPEED_MPS:
+                s *= APPROACH_SHARE  # it comes my way: it takes its share of the gap
             if s < best:
                 best = s
                 blocker = (-ox / h, -oy / h)
@@ -536,14 +549,18 @@ def _avoidance_np(
 
 
 def _member_arrays(members: Sequence[NeighbourEstimate]) -> np.ndarray:
-    flat = [v for m in members for v in (*m.offset_ne, m.distance_m, *m.estimated_position_ne)]
-    return np.array(flat, dtype=np.float64).reshape(len(members), 5)
+    flat = [
+        v
+        for m in members
+        for v in (*m.offset_ne, m.distance_m, *m.estimated_position_ne, *m.velocity_ne)
+    ]
+    return np.array(flat, dtype=np.float64).reshape(len(members), 7)
 
 
 def _members_np(
     a: np.ndarray, members: Sequence[NeighbourEstimate], goal: Vec2, params: BehaviourParams
 ) -> _Members:
-    ox, oy, d, ex, ey = a.T
+    ox, oy, d, ex, ey = a[:, :5].T
     bad = ~(np.isfinite(d) & np.isfinite(ex) & np.isfinite(ey))
     if bad.any():
         raise ValueError(f"flock member {members[int(np.argmax(bad))].id}: non-finite estimate")
@@ -574,6 +591,9 @@ def _member_step_np(
     if not front.any():
         return math.inf, None
     steps = np.where(front, (d - params.desired_flock_distance_m) / np.where(front, c, 1.0), np.inf)
+    # A member coming my way takes its share of the gap (APPROACH_SHARE).
+    closing = (a[:, 5] * ox + a[:, 6] * oy) / hs > APPROACH_SPEED_MPS
+    steps = np.where(closing & (steps > 0.0), steps * APPROACH_SHARE, steps)
     i = int(np.argmin(steps))
     best = float(steps[i])
     blocker = (float(-ox[i] / hs[i]), float(-oy[i] / hs[i]))

@@ -5,10 +5,14 @@ from __future__ import annotations
 
 import math
 
+import pytest
+
 from swarm_agent.core.neighbours import NeighbourEstimate, OwnState
 from swarm_agent.core.params import BehaviourParams
 from swarm_agent.core.planner import (
     AHEAD_COS,
+    APPROACH_SHARE,
+    APPROACH_SPEED_MPS,
     REFLECTED_SPEED_FLOOR,
     SLIDE_SPEED_MPS,
     SLIDE_STEP_SHARE,
@@ -102,3 +106,38 @@ def test_a_leader_pulled_straight_back_still_creeps_forward() -> None:
     assert d.direction_ne[0] > 0.99  # forward, towards the goal
     assert d.speed_mps >= REFLECTED_SPEED_FLOOR * P.max_speed_mps - 1e-9
     assert d.speed_mps < 0.5 * P.max_speed_mps  # still much slower: the flock waits
+
+
+def test_a_member_coming_my_way_takes_its_share_of_the_gap() -> None:
+    # A member 8.5 m dead ahead (desired 7 m): the step to the desired distance is 1.5 m;
+    # when that member flies towards me it closes the gap too, so I take only my share.
+    me = (0.0, 0.0)
+    still = member(2, (8.5, 0.0), me)
+    coming = NeighbourEstimate(
+        id=2,
+        flock=1,
+        position_ne=(8.5, 0.0),
+        velocity_ne=(-1.0, 0.0),
+        estimated_position_ne=(8.5, 0.0),
+        offset_ne=(-8.5, 0.0),
+        distance_m=8.5,
+    )
+    going = NeighbourEstimate(
+        id=2,
+        flock=1,
+        position_ne=(8.5, 0.0),
+        velocity_ne=(1.0, 0.0),
+        estimated_position_ne=(8.5, 0.0),
+        offset_ne=(-8.5, 0.0),
+        distance_m=8.5,
+    )
+    own = OwnState(1, me, (0.0, 0.0), flock=1)
+    for vectorise in (False, True):
+        steps = [
+            decide(own, (40.0, 0.0), [m], P, 0.0, vectorise=vectorise).flight_step_m
+            for m in (still, coming, going)
+        ]
+        assert steps[0] == pytest.approx(1.5)
+        assert steps[1] == pytest.approx(1.5 * APPROACH_SHARE)
+        assert steps[2] == pytest.approx(1.5)  # flying away: the whole gap is mine
+    assert APPROACH_SPEED_MPS < 1.0
