@@ -342,8 +342,10 @@ def decide(
                 if math.hypot(tx, ty) < 0.05:
                     tx, ty = -by, bx  # dead ahead: pass on its right (R(90°)·u)
                 tangent = unit((tx, ty))
+                # Never against the flock goal (4.30–4.32): then it waits, as the rule says.
+                backwards = tangent[0] * f_flock_goal[0] + tangent[1] * f_flock_goal[1] < 0.0
                 slide_step, _ = _member_step(members, member_arr, tangent, params)
-                if slide_step > member_step:
+                if slide_step > member_step and not backwards:
                     direction = tangent
                     member_step = slide_step
                     slid = True

@@ -141,3 +141,17 @@ def test_a_member_coming_my_way_takes_its_share_of_the_gap() -> None:
         assert steps[1] == pytest.approx(1.5 * APPROACH_SHARE)
         assert steps[2] == pytest.approx(1.5)  # flying away: the whole gap is mine
     assert APPROACH_SPEED_MPS < 1.0
+
+
+def test_a_slide_never_points_away_from_the_goal() -> None:
+    # Found by hypothesis: blocked by member 3 dead ahead (north), the right-hand side
+    # (east) points away from the flock goal (south of east): no slide that way.
+    own = OwnState(0, (-4.0, 0.0), (0.0, 0.0), flock=1)
+    blocker = member(3, (0.0, 0.0), own.position_ne)
+    behind = member(1, (-1.0, 0.0), own.position_ne)
+    params = BehaviourParams(
+        max_speed_mps=1.0, safety_distance_m=1.0, reaction_distance_m=2.0, street_width_m=1.0
+    )
+    d = decide(own, (0.0, -1.0), [behind, blocker], params, 0.0)
+    assert not d.slid
+    assert d.direction_ne[0] * d.f_flock_goal_ne[0] + d.direction_ne[1] * d.f_flock_goal_ne[1] >= 0
