@@ -109,18 +109,9 @@ def braking_speed(
     Returns ``(v, dv/dd)``; the slope feeds the acceleration feed-forward that keeps
     a braking vehicle on the curve instead of lagging behind it.
     """
-    d = np.maximum(dist, 1e-12)
     v_r = accel * accel / (2.0 * jerk)
     d_r = v_r * accel / (3.0 * jerk)
-    release = d <= d_r
-    v_held = np.sqrt(v_r * v_r + 2.0 * accel * np.maximum(d - d_r, 0.0))
-    slope_held = accel / np.maximum(v_held, 1e-12)
-    if not release.any():
-        return v_held, slope_held
-    tau = np.cbrt(6.0 * d / jerk)
-    v = np.where(release, 0.5 * jerk * tau * tau, v_held)
-    slope = np.where(release, 2.0 / tau, slope_held)
-    return np.asarray(v), np.asarray(slope)
+    return _braking_speed_pre(dist, accel, jerk, d_r, v_r * v_r, 2.0 * accel)
 
 
 def stopping_distance_from(
@@ -137,32 +128,21 @@ def stopping_distance_from(
     A vehicle already braking harder than needed counts as releasing at once.
     Zero for vehicles not approaching (``speed ≤ 0``).
     """
-    s = np.maximum(speed, 0.0)
-    b = np.minimum(-accel_along, accel)
-    b2 = b * b
-    inv_2j = 0.5 / jerk
-    p_short = np.sqrt(np.maximum(jerk * s + 0.5 * b2, 0.0))
-    p = np.maximum(np.where(s >= (2.0 * accel * accel - b2) * inv_2j, accel, p_short), b)
-    p = np.maximum(p, 1e-9)
-    p2 = p * p
-    t1 = (p - b) / jerk
-    s1 = s - (p2 - b2) * inv_2j
-    s2 = p2 * inv_2j
-    d = t1 * (s - t1 * (0.5 * b + jerk * t1 / 6.0)) + (s1 * s1 - s2 * s2) / (2.0 * p)
-    d += p2 * p * inv_2j * inv_2j * (2.0 / 3.0)
-    return np.asarray(np.where(speed > 0.0, np.maximum(d, 0.0), 0.0))
+    return _stopping_distance_from_pre(
+        speed, accel_along, accel, jerk, 0.5 / jerk, 2.0 * accel * accel
+    )
 
 
 def _braking_speed_pre(
     dist: FloatArray,
     accel: FloatArray,
     jerk: FloatArray,
-    v_r: FloatArray,
     d_r: FloatArray,
     v_r2: FloatArray,
     two_a: FloatArray,
 ) -> tuple[FloatArray, FloatArray]:
-    """``braking_speed`` with its terms that depend only on the limits given."""
+    """``braking_speed`` with the terms that depend only on the limits given:
+    ``d_r = v_r·a/(3j)``, ``v_r²`` (``v_r = a²/(2j)``) and ``2a``."""
     d = np.maximum(dist, 1e-12)
     release = d <= d_r
     v_held = np.sqrt(v_r2 + two_a * np.maximum(d - d_r, 0.0))
@@ -183,7 +163,8 @@ def _stopping_distance_from_pre(
     inv_2j: FloatArray,
     two_a2: FloatArray,
 ) -> FloatArray:
-    """``stopping_distance_from`` with its terms that depend only on the limits given."""
+    """``stopping_distance_from`` with the terms that depend only on the limits given:
+    ``inv_2j = 1/(2j)`` and ``two_a2 = 2a²``."""
     s = np.maximum(speed, 0.0)
     b = np.minimum(-accel_along, accel)
     b2 = b * b
@@ -197,40 +178,6 @@ def _stopping_distance_from_pre(
     d = t1 * (s - t1 * (0.5 * b + jerk * t1 / 6.0)) + (s1 * s1 - s2 * s2) / (2.0 * p)
     d += p2 * p * inv_2j * inv_2j * (2.0 / 3.0)
     return np.asarray(np.where(speed > 0.0, np.maximum(d, 0.0), 0.0))
-
-
-def _braking_speed_1(dist: float, accel: float, jerk: float) -> tuple[float, float]:
-    """``braking_speed`` for one vehicle, in plain floats."""
-    d = max(dist, 1e-12)
-    v_r = accel * accel / (2.0 * jerk)
-    d_r = v_r * accel / (3.0 * jerk)
-    if d <= d_r:
-        tau = math.cbrt(6.0 * d / jerk)
-        return 0.5 * jerk * tau * tau, 2.0 / tau
-    v_held = math.sqrt(v_r * v_r + 2.0 * accel * max(d - d_r, 0.0))
-    return v_held, accel / max(v_held, 1e-12)
-
-
-def _stopping_distance_from_1(speed: float, accel_along: float, accel: float, jerk: float) -> float:
-    """``stopping_distance_from`` for one vehicle, in plain floats."""
-    if not speed > 0.0:
-        return 0.0
-    s = speed
-    b = min(-accel_along, accel)
-    b2 = b * b
-    inv_2j = 0.5 / jerk
-    if s >= (2.0 * accel * accel - b2) * inv_2j:
-        p = accel
-    else:
-        p = math.sqrt(max(jerk * s + 0.5 * b2, 0.0))
-    p = max(p, b, 1e-9)
-    p2 = p * p
-    t1 = (p - b) / jerk
-    s1 = s - (p2 - b2) * inv_2j
-    s2 = p2 * inv_2j
-    d = t1 * (s - t1 * (0.5 * b + jerk * t1 / 6.0)) + (s1 * s1 - s2 * s2) / (2.0 * p)
-    d += p2 * p * inv_2j * inv_2j * (2.0 / 3.0)
-    return max(d, 0.0)
 
 
 def _limit_norm(vec: FloatArray, limit: FloatArray) -> FloatArray:
@@ -354,9 +301,9 @@ class VehicleArrayModel:
         self.j_stop = self.jerk * self.STOP_JERK_MARGIN
         # Terms of the braking maths that depend only on the limits, computed once by
         # the very expressions the step used to evaluate (so the values are the same).
-        self._v_r = self.a_max * self.a_max / (2.0 * self.j_plan)
-        self._d_r = self._v_r * self.a_max / (3.0 * self.j_plan)
-        self._v_r2 = self._v_r * self._v_r
+        v_r = self.a_max * self.a_max / (2.0 * self.j_plan)
+        self._d_r = v_r * self.a_max / (3.0 * self.j_plan)
+        self._v_r2 = v_r * v_r
         self._two_a = 2.0 * self.a_max
         self._inv_2j_stop = 0.5 / self.j_stop
         self._two_a2 = 2.0 * self.a_max * self.a_max
@@ -377,14 +324,11 @@ class VehicleArrayModel:
                         "a_z_max",
                         "takeoff_speed",
                         "land_speed",
-                        "_v_r",
                         "_d_r",
                         "_v_r2",
                         "_two_a",
                         "_inv_2j_stop",
                         "_two_a2",
-                        "spool_up_s",
-                        "land_detect_s",
                     )
                 ),
                 strict=True,
@@ -680,7 +624,7 @@ class VehicleArrayModel:
         sa = (acc[:, :2] + dist_est) * u
         a_close = sa[:, 0] + sa[:, 1]
         v_curve, slope = _braking_speed_pre(
-            dist, self.a_max, self.j_plan, self._v_r, self._d_r, self._v_r2, self._two_a
+            dist, self.a_max, self.j_plan, self._d_r, self._v_r2, self._two_a
         )
         kpd = self.K_P * dist
         linear = kpd < v_curve
@@ -775,7 +719,7 @@ class VehicleArrayModel:
                 if m == _TAKEOFF:
                     t = timers.item(i) + dt
                     timers[i] = t
-                    flying.append(not t < consts[i][16])
+                    flying.append(not t < self.spool_up_s.item(i))
                 else:
                     flying.append(m != _GROUND)
             if True not in flying:
@@ -809,14 +753,11 @@ class VehicleArrayModel:
                 a_z_max,
                 tko_speed,
                 land_speed,
-                _v_r,
                 d_r,
                 v_r2,
                 two_a,
                 inv_2j,
                 two_a2,
-                _,
-                _,
             ) = consts[i]
             m = modes[i]
             p0, p1, p2 = pos[i]
@@ -960,7 +901,7 @@ class VehicleArrayModel:
                 if below:
                     t = self.mode_timer.item(i) + dt
                     self.mode_timer[i] = t
-                    if t >= consts[i][17]:
+                    if t >= self.land_detect_s.item(i):
                         # Touch-down detected.
                         self.mode[i] = _GROUND
                         self.dist_est[i] = 0.0

@@ -12,10 +12,6 @@ from swarm_agent.sim.models import (
     Mode,
     VehicleArrayModel,
     VehicleLimits,
-    _braking_speed_1,
-    _stopping_distance_from_1,
-    braking_speed,
-    stopping_distance_from,
 )
 
 DT = 0.02
@@ -65,20 +61,3 @@ def test_rows_and_arrays_fly_the_same(monkeypatch: pytest.MonkeyPatch, seed: int
     assert np.array_equal(rows[..., 9], arrays[..., 9])  # the same modes at the same steps
     assert set(rows[-1, :4, 9]) == {Mode.GROUND}  # all of it happened: they landed again
     assert np.abs(rows[..., :9] - arrays[..., :9]).max() < 1e-6
-
-
-def test_scalar_braking_helpers_match_the_array_ones() -> None:
-    rng = np.random.default_rng(3)
-    a = rng.uniform(1.0, 3.0, 500)
-    j = rng.uniform(1.0, 4.0, 500)
-    d = np.concatenate([rng.uniform(0.0, 0.05, 250), rng.uniform(0.0, 30.0, 250)])
-    v, slope = braking_speed(d, a, j)
-    s = rng.uniform(-1.0, 4.0, 500)
-    along = rng.uniform(-3.0, 3.0, 500)
-    stop = stopping_distance_from(s, along, a, j)
-    for k in range(500):
-        v1, slope1 = _braking_speed_1(float(d[k]), float(a[k]), float(j[k]))
-        assert v1 == pytest.approx(v[k], rel=1e-12, abs=1e-15)
-        assert slope1 == pytest.approx(slope[k], rel=1e-12)
-        stop1 = _stopping_distance_from_1(float(s[k]), float(along[k]), float(a[k]), float(j[k]))
-        assert stop1 == pytest.approx(stop[k], rel=1e-12, abs=1e-15)
