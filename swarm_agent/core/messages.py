@@ -89,6 +89,9 @@ FRAME_BYTES: Final[dict[MsgType, int]] = {
 """Exact size of a frame of each type."""
 MAX_FRAME_BYTES: Final = max(FRAME_BYTES.values())
 assert MAX_FRAME_BYTES <= 100, "a frame must fit one XBee 802.15.4 payload"
+FRAME_PREFIX: Final = bytes((MAGIC, VERSION))
+"""The first bytes of every frame: what a radio may filter on before any cryptography."""
+_FRAME_LENGTHS: Final = frozenset(FRAME_BYTES.values())
 
 RejectReason = Literal[
     "truncated",
@@ -464,7 +467,18 @@ class FrameVerifier:
         """The authenticated message in ``frame``, or why it was rejected."""
         if not math.isfinite(now_wall_s):
             raise ValueError(f"now_wall_s must be finite, got {now_wall_s}")
-        opened = _open_frame(self.keyring, bytes(frame))
+        data = bytes(frame)
+        if (
+            len(data) not in _FRAME_LENGTHS
+            or data[0] != MAGIC
+            or data[1] != VERSION
+            or self.keyring.key(data[3]) is None
+        ):
+            # Junk (a flood, noise): rejected by the cheap header checks, before any
+            # cryptography and without churning the memo of genuine frames.
+            opened = _open_frame_uncached(self.keyring, data)
+        else:
+            opened = _open_frame(self.keyring, data)
         if isinstance(opened, Rejected):
             self.counts[opened.reason] = self.counts.get(opened.reason, 0) + 1
             return opened
@@ -482,8 +496,9 @@ class FrameVerifier:
         return decoded
 
 
-@functools.lru_cache(maxsize=1024)
-def _open_frame(keyring: Keyring, frame: bytes) -> tuple[Message, MsgType, int] | Rejected:
+def _open_frame_uncached(
+    keyring: Keyring, frame: bytes
+) -> tuple[Message, MsgType, int] | Rejected:
     """Parse and authenticate ``frame``: ``(message, type, wire timestamp)`` or why not.
 
     A pure function of its arguments, so it is memoised: in the simulator every
@@ -521,6 +536,9 @@ def _open_frame(keyring: Keyring, frame: bytes) -> tuple[Message, MsgType, int] 
     if isinstance(decoded, str):
         return Rejected("bad_value", sender, decoded)
     return decoded, mtype, ts_units
+
+
+_open_frame = functools.lru_cache(maxsize=1024)(_open_frame_uncached)
 
 
 # --- key files ------------------------------------------------------------------

@@ -20,9 +20,32 @@ class RadioStats:
     frames_received: int = 0
     send_failures: int = 0
     dropped_by_reason: dict[str, int] = field(default_factory=dict)
+    kernel_dropped: int | None = None
+    """Datagrams the operating system dropped before we read them (a full receive
+    buffer, or the frame filter in the kernel), where it says (Linux ``SO_RXQ_OVFL``);
+    None where it cannot be read."""
 
-    def drop(self, reason: str) -> None:
-        self.dropped_by_reason[reason] = self.dropped_by_reason.get(reason, 0) + 1
+    def drop(self, reason: str, n: int = 1) -> None:
+        self.dropped_by_reason[reason] = self.dropped_by_reason.get(reason, 0) + n
+
+
+@dataclass(frozen=True, slots=True)
+class FrameFilter:
+    """What a frame of the fleet looks like from outside, before any cryptography: its
+    first bytes (magic, format version) and its possible lengths. A radio that is given
+    one (``radio.frame_filter = ...`` before ``open()``, where the radio has that
+    attribute) drops anything else as early as it can — in the kernel where it can
+    (UDP on Linux) — and counts it under ``dropped_by_reason["filtered"]``."""
+
+    prefix: bytes
+    lengths: frozenset[int]
+
+    def __post_init__(self) -> None:
+        if not self.lengths or min(self.lengths) < len(self.prefix):
+            raise ValueError("FrameFilter: lengths must be given and not shorter than prefix")
+
+    def passes(self, frame: bytes) -> bool:
+        return len(frame) in self.lengths and frame.startswith(self.prefix)
 
 
 @runtime_checkable

@@ -17,16 +17,32 @@ multicast with ``iface=127.0.0.1``. ``255.255.255.255`` also reaches local agent
 but only when there is a route to send it out on (it fails with "network is
 unreachable" on a machine without a default route); on a Wi-Fi network use it or the
 subnet's broadcast address, e.g. ``192.168.1.255``.
+
+Under a flood (anyone on the network can send datagrams to the port) the receive path
+does as little as it can per datagram: the socket is drained in batches of
+``DRAIN_BATCH`` per wake-up of the event loop (not one select per datagram), so timers
+— the planner tick, the setpoint stream — run between batches whatever arrives; the
+receive buffer is enlarged (``RCVBUF_BYTES``, as far as the OS allows); a
+``FrameFilter`` (magic, version, frame lengths) is compiled into a classic BPF socket
+filter, so on Linux junk is dropped in the kernel and never costs the agent a system
+call (and checked again here where the filter could not be attached); the datagrams the
+kernel dropped (full buffer or filter) are read from ``SO_RXQ_OVFL`` into
+``stats.kernel_dropped``.
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import ctypes
+import errno
 import ipaddress
 import socket
+import struct
+import sys
 from collections.abc import AsyncIterator
 
-from swarm_agent.radios.base import RadioError, RadioStats, frames_until_closed
+from swarm_agent.radios.base import FrameFilter, RadioError, RadioStats, frames_until_closed
 
 DEFAULT_BROADCAST_ADDR = "255.255.255.255"
 DEFAULT_MTU = 100
@@ -34,6 +50,21 @@ DEFAULT_MTU = 100
 MAX_MTU = 1472
 """Largest UDP payload in one unfragmented 1500-byte Ethernet frame."""
 DEFAULT_QUEUE_FRAMES = 256
+#: Datagrams read per wake-up of the event loop before other callbacks get their turn.
+DRAIN_BATCH = 64
+#: Receive buffer asked for (Linux caps it at ``net.core.rmem_max`` unless the process may
+#: force it); the default (≈ 200 kB) holds ≈ 0.2 s of a 1 MB/s flood.
+RCVBUF_BYTES = 4 * 1024 * 1024
+
+# Linux socket options Python's socket module does not name (asm-generic values; x86,
+# arm and arm64 share them).
+_SO_ATTACH_FILTER = 26
+_SO_RCVBUFFORCE = 33
+_SO_RXQ_OVFL = 40
+_ON_LINUX = sys.platform.startswith("linux")
+_UDP_HEADER = 8
+_ANC_BYTES = socket.CMSG_SPACE(4)
+_FATAL_ERRNOS = frozenset({errno.EBADF, errno.ENOTSOCK, errno.EINVAL})
 
 
 def _ipv4(what: str, addr: str) -> str:
@@ -49,18 +80,54 @@ def _check_port(port: int) -> int:
     return port
 
 
-class _Receiver(asyncio.DatagramProtocol):
-    def __init__(self, radio: _UdpRadio) -> None:
-        self.radio = radio
+def bpf_program(flt: FrameFilter) -> list[tuple[int, int, int, int]]:
+    """Classic BPF instructions ``(code, jt, jf, k)`` accepting the UDP datagrams whose
+    payload has one of ``flt.lengths`` and starts with ``flt.prefix``. A socket filter on
+    a UDP socket sees the packet from the UDP header on (8 bytes before the payload)."""
+    ldb, ld_len, jeq, ret = 0x30, 0x80, 0x15, 0x06
+    lengths = sorted(flt.lengths)
+    first_prefix = 1 + len(lengths)
+    accept = first_prefix + 2 * len(flt.prefix)
+    drop = accept + 1
+    # Jump offsets count from the next instruction.
+    prog: list[tuple[int, int, int, int]] = [(ld_len, 0, 0, 0)]
+    for i, n in enumerate(lengths):
+        at = 1 + i
+        on_miss = drop - (at + 1) if i == len(lengths) - 1 else 0
+        prog.append((jeq, first_prefix - (at + 1), on_miss, _UDP_HEADER + n))
+    for j, byte in enumerate(flt.prefix):
+        at = first_prefix + 2 * j + 1
+        prog.append((ldb, 0, 0, _UDP_HEADER + j))
+        prog.append((jeq, 0, drop - (at + 1), byte))
+    prog.append((ret, 0, 0, 0xFFFF))  # accept (up to 64 KiB)
+    prog.append((ret, 0, 0, 0))  # drop
+    return prog
 
-    def datagram_received(self, data: bytes, addr: tuple[str | int, ...]) -> None:
-        self.radio._on_datagram(data, (str(addr[0]), int(addr[1])))
 
-    def error_received(self, exc: Exception) -> None:
-        self.radio.stats.drop("socket_error")
+def attach_frame_filter(sock: socket.socket, flt: FrameFilter) -> bool:
+    """Attach ``flt`` to ``sock`` as a kernel socket filter; False where it cannot be."""
+    if not _ON_LINUX:
+        return False
+    prog = bpf_program(flt)
+    code = ctypes.create_string_buffer(b"".join(struct.pack("HBBI", *ins) for ins in prog))
+    fprog = struct.pack("HP", len(prog), ctypes.addressof(code))
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, _SO_ATTACH_FILTER, fprog)
+    except OSError:
+        return False
+    return True
 
-    def connection_lost(self, exc: Exception | None) -> None:
-        self.radio._on_lost(exc)
+
+def enlarge_receive_buffer(sock: socket.socket, nbytes: int = RCVBUF_BYTES) -> int:
+    """Ask for a receive buffer of ``nbytes`` (forced where the process may); the size
+    the kernel granted (Linux reports twice the payload it accounts for)."""
+    for opt in ((_SO_RCVBUFFORCE,) if _ON_LINUX else ()) + (socket.SO_RCVBUF,):
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, opt, nbytes)
+            break
+        except OSError:
+            continue
+    return int(sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF))
 
 
 class _UdpRadio:
@@ -77,8 +144,15 @@ class _UdpRadio:
         self.own_source: tuple[str, int] | None = None
         """(address, port) our frames come from; datagrams from there are dropped."""
         self._queue: asyncio.Queue[bytes | None] = asyncio.Queue()
-        self._transport: asyncio.DatagramTransport | None = None
+        self._recv_sock: socket.socket | None = None
+        self._loop: asyncio.AbstractEventLoop | None = None
         self._send_sock: socket.socket | None = None
+        self.frame_filter: FrameFilter | None = None
+        """Set before ``open()``: datagrams that cannot be fleet frames are dropped early."""
+        self.kernel_filter = False
+        """Whether ``frame_filter`` runs in the kernel (else it is checked here)."""
+        self.rcvbuf_bytes = 0
+        """The receive buffer the kernel granted."""
         self._closed = False
         self._lost = False
 
@@ -87,7 +161,7 @@ class _UdpRadio:
 
     @property
     def healthy(self) -> bool:
-        return self._transport is not None and not self._closed and not self._lost
+        return self._recv_sock is not None and not self._closed and not self._lost
 
     def _recv_socket(self) -> socket.socket:
         raise NotImplementedError
@@ -98,12 +172,19 @@ class _UdpRadio:
     async def open(self) -> None:
         if self._closed:
             raise RadioError(f"{self!r} is closed; create a new one")
-        if self._transport is not None:
+        if self._recv_sock is not None:
             return
         loop = asyncio.get_running_loop()
         recv = send = None
         try:
             recv = self._recv_socket()
+            recv.setblocking(False)
+            self.rcvbuf_bytes = enlarge_receive_buffer(recv)
+            if _ON_LINUX:
+                recv.setsockopt(socket.SOL_SOCKET, _SO_RXQ_OVFL, 1)
+                self.stats.kernel_dropped = 0
+            if self.frame_filter is not None:
+                self.kernel_filter = attach_frame_filter(recv, self.frame_filter)
             send = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             self._configure_send(send)
             send.bind((self.iface or "", 0))
@@ -111,7 +192,7 @@ class _UdpRadio:
             send.setblocking(False)
             host, port = send.getsockname()[:2]
             self.own_source = (str(host), int(port))
-            transport, _ = await loop.create_datagram_endpoint(lambda: _Receiver(self), sock=recv)
+            loop.add_reader(recv.fileno(), self._drain)
         except OSError as exc:
             for s in (recv, send):
                 if s is not None:
@@ -120,7 +201,8 @@ class _UdpRadio:
                 f"cannot open {self!r}: {exc.strerror or exc}{self._hint(exc)}"
             ) from exc
         self._send_sock = send
-        self._transport = transport
+        self._recv_sock = recv
+        self._loop = loop
 
     def _hint(self, exc: OSError) -> str:
         return ""
@@ -139,12 +221,39 @@ class _UdpRadio:
             raise RadioError(f"{self!r}: send failed: {exc.strerror or exc}") from exc
         self.stats.frames_sent += 1
 
+    def _drain(self) -> None:
+        """The socket is readable: read up to ``DRAIN_BATCH`` datagrams, then let the loop
+        run its other callbacks (it calls us again while data waits)."""
+        sock = self._recv_sock
+        if sock is None:
+            return
+        bufsize = self.max_frame_bytes + 1  # one more: a longer datagram shows as oversize
+        for _ in range(DRAIN_BATCH):
+            try:
+                data, anc, _flags, addr = sock.recvmsg(bufsize, _ANC_BYTES)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError as exc:
+                if exc.errno in _FATAL_ERRNOS:
+                    self._on_lost(exc)
+                    return
+                self.stats.drop("socket_error")
+                continue
+            for level, kind, value in anc:
+                if level == socket.SOL_SOCKET and kind == _SO_RXQ_OVFL and len(value) >= 4:
+                    self.stats.kernel_dropped = int.from_bytes(value[:4], sys.byteorder)
+            self._on_datagram(data, (str(addr[0]), int(addr[1])))
+
     def _on_datagram(self, data: bytes, source: tuple[str, int]) -> None:
         if source == self.own_source:
             self.stats.drop("own")
             return
         if len(data) > self.max_frame_bytes:
             self.stats.drop("oversize")
+            return
+        flt = self.frame_filter
+        if flt is not None and not flt.passes(data):
+            self.stats.drop("filtered")
             return
         if self._queue.qsize() >= DEFAULT_QUEUE_FRAMES:
             self.stats.drop("overflow")
@@ -155,7 +264,14 @@ class _UdpRadio:
     def _on_lost(self, exc: Exception | None) -> None:
         if not self._closed:
             self._lost = True
+        self._stop_reading()
         self._queue.put_nowait(None)
+
+    def _stop_reading(self) -> None:
+        if self._loop is not None and self._recv_sock is not None:
+            with contextlib.suppress(Exception):
+                self._loop.remove_reader(self._recv_sock.fileno())
+            self._loop = None
 
     def frames(self) -> AsyncIterator[bytes]:
         """Received frames (not our own) until ``close()`` or the socket is lost."""
@@ -165,8 +281,9 @@ class _UdpRadio:
         if self._closed:
             return
         self._closed = True
-        if self._transport is not None:
-            self._transport.close()
+        self._stop_reading()
+        if self._recv_sock is not None:
+            self._recv_sock.close()
         if self._send_sock is not None:
             self._send_sock.close()
         self._queue.put_nowait(None)

@@ -29,6 +29,7 @@ from swarm_agent.radios.base import Radio, RadioError
 from swarm_agent.runtime.base_station import BASE_STATION_ID
 from swarm_agent.runtime.config import AgentConfig
 from swarm_agent.runtime.logs import AgentLog, JsonlSink
+from swarm_agent.runtime.netguard import RejectionSummary, install_frame_filter
 from swarm_agent.vehicles.base import Telemetry, Vehicle, VehicleError
 
 T = TypeVar("T")
@@ -87,6 +88,8 @@ class Agent:
         self.mission = Mission(goals=config.goals_ne)
         self.table = NeighbourTable()
         self.verifier = msg.FrameVerifier(keyring)
+        self.rejections = RejectionSummary(self.verifier, radio.stats, 0.0)
+        """Refused frames, summed up once a second (never one log line each)."""
         self.telem: Telemetry | None = None
         self.decision: Decision | None = None
         self.setpoint_ned: Vec3 | None = None
@@ -230,7 +233,9 @@ class Agent:
             goals=[list(g) for g in self.cfg.goals_ne],
             params=self.params.to_dict(),
         )
+        self.rejections = RejectionSummary(self.verifier, self.radio.stats, self.now())
         try:
+            install_frame_filter(self.radio)
             await self.radio.open()
             async with asyncio.TaskGroup() as tg:
                 self._spawn(tg, "receive", self._receive)
@@ -271,6 +276,7 @@ class Agent:
             "frames_received": st.frames_received,
             "send_failures": st.send_failures,
             "radio_dropped": dict(st.dropped_by_reason),
+            "kernel_dropped": st.kernel_dropped,
             "rejected": dict(self.verifier.counts),
             "neighbour_duplicates": self.table.duplicates,
             "accepted": dict(self.counters),
@@ -491,7 +497,7 @@ class Agent:
             self.log.error("error", task="receive", error=repr(exc))
             return
         if isinstance(m, msg.Rejected):
-            self.log.debug("frame_rejected", reason=m.reason)
+            self.rejections.note(m)
             if m.reason in ("stale", "future") and m.sender_id not in (
                 None,
                 BASE_STATION_ID,
@@ -605,6 +611,9 @@ class Agent:
         next_clock_check = -math.inf
         while True:
             await asyncio.sleep(SUPERVISOR_PERIOD_S)
+            refused = self.rejections.summary(self.now())
+            if refused is not None:
+                self.log.info("frames_rejected", **refused)
             state = self.mission.state
             if state in (S.ALARM, S.DONE, S.IDLE):
                 continue
