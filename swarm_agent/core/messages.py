@@ -496,9 +496,7 @@ class FrameVerifier:
         return decoded
 
 
-def _open_frame_uncached(
-    keyring: Keyring, frame: bytes
-) -> tuple[Message, MsgType, int] | Rejected:
+def _open_frame_uncached(keyring: Keyring, frame: bytes) -> tuple[Message, MsgType, int] | Rejected:
     """Parse and authenticate ``frame``: ``(message, type, wire timestamp)`` or why not.
 
     A pure function of its arguments, so it is memoised: in the simulator every

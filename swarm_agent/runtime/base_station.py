@@ -1,12 +1,25 @@
-"""The base station: broadcast an authenticated START/STOP/LAND and watch how the
-UAVs' FLOCAM mission states respond."""
+"""The base station: broadcast an authenticated START/STOP/LAND and watch the UAVs'
+broadcast mission states until every expected UAV has confirmed it.
+
+A command is *confirmed* by a UAV when a FLOCAM of that UAV received after the first
+send shows a state the command leads to (``CONFIRMING``): START → FLYING (or AT_GOAL),
+STOP → holding or down (AT_START, AT_GOAL, LANDING, DONE), LAND → LANDING or DONE. A
+UAV that was already there confirms it too ("unchanged"). Until every expected UAV
+has confirmed, the command is sent again every ``interval_s``, up to ``timeout_s``; a
+frame lost to a flood or a bad link is then only a delay. Each repeat is a new frame
+(new timestamp), so the agents' replay protection accepts it, and a state machine that
+is already where the command leads ignores it. A UAV that heard a copy relayed by
+another UAV rather than the base station's own frame confirms in the same way: only
+its broadcast state counts. The expected UAVs are those named (``expect``) plus every
+UAV heard; one that never confirms is named in the report.
+"""
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
 from swarm_agent.core import messages as msg
@@ -16,23 +29,65 @@ from swarm_agent.radios.base import Radio
 #: Sender id the base station uses (UAV ids start at 1).
 BASE_STATION_ID = 0
 
+#: The broadcast states that show a UAV has acted on a command.
+CONFIRMING: dict[msg.Command, frozenset[str]] = {
+    msg.Command.START: frozenset({"FLYING", "AT_GOAL"}),
+    msg.Command.STOP: frozenset({"AT_START", "AT_GOAL", "LANDING", "DONE"}),
+    msg.Command.LAND: frozenset({"LANDING", "DONE"}),
+}
+
 
 @dataclass
 class CommandReport:
-    """States seen before and after the command, per UAV id."""
+    """What the UAVs' broadcast states said before and after a command."""
 
     command: str
     before: dict[int, str] = field(default_factory=dict)
+    """State per UAV heard before the first send."""
     after: dict[int, str] = field(default_factory=dict)
+    """Newest state per UAV heard after the first send (only those heard since)."""
+    confirmed: dict[int, float] = field(default_factory=dict)
+    """UAV → seconds from the first send to its first confirming state."""
+    expected: set[int] = field(default_factory=set)
     frames_sent: int = 0
+    elapsed_s: float = 0.0
 
     @property
     def changed(self) -> dict[int, tuple[str, str]]:
+        """UAVs heard before and after whose state differs: (before, after)."""
         return {
-            uid: (self.before.get(uid, "?"), st)
+            uid: (self.before[uid], st)
             for uid, st in self.after.items()
-            if self.before.get(uid) != st
+            if uid in self.before and self.before[uid] != st
         }
+
+    @property
+    def missing(self) -> list[int]:
+        """Expected UAVs that did not confirm."""
+        return sorted(self.expected - self.confirmed.keys())
+
+    @property
+    def ok(self) -> bool:
+        """Every expected UAV confirmed (and at least one was expected)."""
+        return bool(self.expected) and not self.missing
+
+    def describe(self, uav_id: int) -> str:
+        """One honest line: what was seen of ``uav_id`` and whether it confirmed."""
+        before = self.before.get(uav_id)
+        after = self.after.get(uav_id)
+        if before is None and after is None:
+            return f"uav {uav_id}: not heard (NOT confirmed)"
+        if after is None:
+            return f"uav {uav_id}: {before}, not heard since the command (NOT confirmed)"
+        if uav_id in self.confirmed:
+            verdict = f"confirmed after {self.confirmed[uav_id]:.1f} s"
+        else:
+            verdict = "NOT confirmed"
+        if before is None:
+            return f"uav {uav_id}: not heard before, now {after} ({verdict})"
+        if before == after:
+            return f"uav {uav_id}: {after} (unchanged; {verdict})"
+        return f"uav {uav_id}: {before} -> {after} (changed; {verdict})"
 
 
 class BaseStation:
@@ -46,6 +101,10 @@ class BaseStation:
         self.wall = wall
         self.verifier = msg.FrameVerifier(keyring)
         self.states: dict[int, str] = {}
+        """Newest broadcast mission state per UAV."""
+        self.heard_at: dict[int, float] = {}
+        """Loop time each UAV's newest *confirming-relevant* state was first seen since
+        ``heard_at`` was last cleared (the first send of a command)."""
         self._message_id = int(wall() * 10) & 0xFFFFFFFF
         self._last_ts: float | None = None
 
@@ -54,9 +113,12 @@ class BaseStation:
             m = self.verifier.accept(frame, self.wall())
             if isinstance(m, msg.Flocam):
                 try:
-                    self.states[m.sender_id] = MissionState(m.mission_state).name
+                    state = MissionState(m.mission_state).name
                 except ValueError:
-                    self.states[m.sender_id] = str(m.mission_state)
+                    state = str(m.mission_state)
+                if self.states.get(m.sender_id) != state or m.sender_id not in self.heard_at:
+                    self.heard_at[m.sender_id] = asyncio.get_running_loop().time()
+                self.states[m.sender_id] = state
 
     def service_frame(self, command: msg.Command, target_id: int = 0) -> bytes:
         self._message_id = (self._message_id + 1) & 0xFFFFFFFF
@@ -77,24 +139,66 @@ class BaseStation:
         command: msg.Command,
         *,
         target_id: int = 0,
+        expect: Iterable[int] = (),
         repeat: int = 3,
-        interval_s: float = 0.3,
+        interval_s: float = 0.5,
+        timeout_s: float = 10.0,
         listen_before_s: float = 1.5,
         listen_after_s: float = 2.5,
     ) -> CommandReport:
-        """Listen, send ``command`` ``repeat`` times (lossy links), listen again."""
+        """Listen, then send ``command`` until every expected UAV confirms it or
+        ``timeout_s`` passes (at least ``repeat`` times, ``interval_s`` apart).
+
+        Expected: ``target_id`` alone when given; else the UAVs in ``expect`` plus every
+        UAV heard (before or meanwhile). With nobody expected (none named, none heard)
+        it sends ``repeat`` times and listens ``listen_after_s`` for anyone to answer.
+        """
+        loop = asyncio.get_running_loop()
         report = CommandReport(command.name)
+        confirming = CONFIRMING[command]
+        named = {target_id} if target_id else set(expect)
         listener = asyncio.create_task(self._listen(), name="base-listen")
         try:
             await asyncio.sleep(listen_before_s)
             report.before = dict(self.states)
-            for i in range(repeat):
-                await self.radio.send(self.service_frame(command, target_id))
-                report.frames_sent += 1
-                if i + 1 < repeat:
-                    await asyncio.sleep(interval_s)
-            await asyncio.sleep(listen_after_s)
-            report.after = dict(self.states)
+            self.heard_at.clear()
+            t0 = loop.time()
+            deadline = t0 + timeout_s
+            next_send = t0
+
+            def settle() -> None:
+                # Newest states heard since the first send; confirmations.
+                for uid, state in self.states.items():
+                    if uid not in self.heard_at:
+                        continue
+                    if target_id and uid != target_id:
+                        continue
+                    report.after[uid] = state
+                    if state in confirming and uid not in report.confirmed:
+                        report.confirmed[uid] = round(self.heard_at[uid] - t0, 3)
+                report.expected = set(named)
+                if not target_id:
+                    report.expected |= set(report.before) | set(report.after)
+
+            while True:
+                now = loop.time()
+                if now >= next_send:
+                    await self.radio.send(self.service_frame(command, target_id))
+                    report.frames_sent += 1
+                    next_send = now + interval_s
+                await asyncio.sleep(min(0.05, interval_s))
+                settle()
+                enough = report.frames_sent >= repeat
+                if report.expected and not report.missing and enough:
+                    break
+                if not report.expected and enough:
+                    # Nobody to wait for: listen a while for anyone to answer.
+                    await asyncio.sleep(listen_after_s)
+                    settle()
+                    break
+                if loop.time() >= deadline and enough:
+                    break
+            report.elapsed_s = round(loop.time() - t0, 3)
         finally:
             listener.cancel()
             with contextlib.suppress(asyncio.CancelledError):

@@ -35,7 +35,7 @@ FLEET_FRAME_FILTER = FrameFilter(msg.FRAME_PREFIX, frozenset(msg.FRAME_BYTES.val
 def install_frame_filter(radio: Radio) -> bool:
     """Give ``radio`` the fleet's frame filter if it takes one (before ``open()``)."""
     if hasattr(radio, "frame_filter") and getattr(radio, "frame_filter", None) is None:
-        radio.frame_filter = FLEET_FRAME_FILTER  # type: ignore[attr-defined]
+        setattr(radio, "frame_filter", FLEET_FRAME_FILTER)  # noqa: B010 (not in the Protocol)
         return True
     return False
 
