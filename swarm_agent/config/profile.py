@@ -420,6 +420,12 @@ class SafetySection(ConfigModel):
     alarm_beacon_s: Annotated[Number, Field(ge=0)] = 30.0
     """After an ALARM, keep broadcasting the last known position this long, unless the
     UAV is known to be on the ground (0: stop at once)."""
+    goal_blocked_s: Annotated[Number, Field(gt=0)] = 20.0
+    """A goal that a UAV of another flock has kept occupied (within the safety distance
+    of it, not moving) this long counts as blocked: the UAV reports ``goal_blocked``, s."""
+    goal_blocked_action: Literal["hold", "land"] = "hold"
+    """What a UAV whose goal is blocked does: hold where it is (and go on when the goal
+    is free again), or land."""
 
 
 class LoggingSection(ConfigModel):

@@ -16,11 +16,12 @@ import contextlib
 import math
 import time
 from collections.abc import Awaitable, Callable, Coroutine
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, TypeVar
 
 from swarm_agent.core import messages as msg
 from swarm_agent.core.distances import braking_distance_m
+from swarm_agent.core.goal_block import GoalBlock, GoalBlockWatch
 from swarm_agent.core.mission import AIRBORNE_STATES, Mission, MissionEvent, MissionState
 from swarm_agent.core.neighbour_table import NeighbourTable, neighbour_state_from_flocam
 from swarm_agent.core.neighbours import OwnState, Vec3
@@ -60,6 +61,8 @@ class AgentResult:
     mission_time_s: float
     alarm_reason: str | None
     radio_stats: dict[str, Any] = field(default_factory=dict)
+    goal_blocked_s: float | None = None
+    """Loop time the goal was first found blocked (another UAV hovering on it)."""
 
     @property
     def reached_goal(self) -> bool:
@@ -116,6 +119,11 @@ class Agent:
         self._offboard_on = False
         self._mode_grace_s = 0.0
         self._last_ts: float | None = None
+        self.goal_watch = GoalBlockWatch(
+            config.safety.goal_blocked_s, config.params.safety_distance_m
+        )
+        self.goal_blocked_s: float | None = None
+        self._hold_ne: tuple[float, float] | None = None
         # The current goal and its geodetic position (the wire carries the latter).
         self._goal_geodetic: tuple[tuple[float, float], tuple[float, float, float]] | None = None
 
@@ -267,6 +275,7 @@ class Agent:
             mission_time_s=self.mission.mission_time_s(self.now()),
             alarm_reason=self.mission.alarm_reason,
             radio_stats=self.radio_stats(),
+            goal_blocked_s=self.goal_blocked_s,
         )
 
     def radio_stats(self) -> dict[str, Any]:
@@ -556,7 +565,18 @@ class Agent:
             flock=self.cfg.flock,
         )
         estimates = self.table.estimates(own, now, self.params.comm_period_s)
-        d = decide(own, self.mission.current_goal, estimates, self.params, now)
+        goal = self.mission.current_goal
+        d = decide(own, goal, estimates, self.params, now)
+        block = self.goal_watch.update(now, goal, self.cfg.flock, estimates, d.arrived)
+        if block is not None:
+            self._on_goal_block(block, own.position_ne)
+            if self.mission.state is not MissionState.FLYING:
+                return
+        if self._hold_ne is not None:
+            # Goal blocked: hold here — still avoiding anyone who comes close.
+            d = decide(own, self._hold_ne, estimates, self.params, now)
+            if d.arrived:
+                d = replace(d, waypoint_ne=self._hold_ne, arrived=False)
         self.decision = d
         if self.cfg.logging.log_decisions and self.log.sink is not None:
             self.log.debug("decision", **d.to_log_dict())
@@ -566,6 +586,28 @@ class Agent:
             return
         self.setpoint_ned = (d.waypoint_ne[0], d.waypoint_ne[1], -self.params.altitude_m)
         self.setpoint_speed_mps = d.speed_mps
+
+    def _on_goal_block(self, block: GoalBlock, position_ne: tuple[float, float]) -> None:
+        action = self.cfg.safety.goal_blocked_action
+        if block.kind == "cleared":
+            self._hold_ne = None
+            self.log.info("goal_unblocked", blocker=block.blocker_id)
+            return
+        self.count("goal_blocked")
+        if self.goal_blocked_s is None:
+            self.goal_blocked_s = self.now()
+        self.log.warning(
+            "goal_blocked",
+            blocker=block.blocker_id,
+            blocker_distance_m=round(block.blocker_distance_m or 0.0, 2),
+            occupied_s=round(block.occupied_s, 2),
+            goal=list(self.mission.current_goal),
+            action=action,
+        )
+        if action == "land":
+            self.event(MissionEvent.LAND, f"goal blocked by uav {block.blocker_id}")
+        else:
+            self._hold_ne = position_ne
 
     async def _setpoints(self) -> None:
         period = 1.0 / self.cfg.setpoint_hz

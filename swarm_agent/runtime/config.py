@@ -35,6 +35,10 @@ class SafetyLimits:
     alarm_beacon_s: float = 30.0
     """After an ALARM, keep broadcasting the last known state this long unless fresh
     telemetry shows the UAV on the ground (a lost link may leave it hovering)."""
+    goal_blocked_s: float = 20.0
+    """A goal occupied this long by a UAV that does not move counts as blocked."""
+    goal_blocked_action: Literal["hold", "land"] = "hold"
+    """Hold where it is while the goal is blocked, or land."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -97,6 +101,8 @@ def agent_config_from_profile(profile: Profile) -> AgentConfig:
             lost_link_action=s.lost_link_action,
             ready_timeout_s=float(s.ready_timeout_s),
             alarm_beacon_s=float(s.alarm_beacon_s),
+            goal_blocked_s=float(s.goal_blocked_s),
+            goal_blocked_action=s.goal_blocked_action,
         ),
         logging=LogSettings(
             dir=Path(lg.dir), console=bool(lg.console), telemetry_hz=float(lg.telemetry_hz)

@@ -194,6 +194,9 @@ async def simulate(
     metrics = compute_metrics(traj, uav_specs, outcomes, scenario=scenario.name, seed=seed)
     metrics["timed_out"] = timed_out
     metrics["alarms"] = {str(r.uav_id): r.alarm_reason for r in results if r.alarm_reason}
+    metrics["goal_blocked"] = {
+        str(r.uav_id): round(r.goal_blocked_s, 3) for r in results if r.goal_blocked_s is not None
+    }
     metrics["radio"] = {
         "frames": world.medium_stats.frames,
         "delivered": world.medium_stats.delivered,
