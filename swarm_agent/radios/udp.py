@@ -52,6 +52,13 @@ MAX_MTU = 1472
 DEFAULT_QUEUE_FRAMES = 256
 #: Datagrams read per wake-up of the event loop before other callbacks get their turn.
 DRAIN_BATCH = 64
+#: At most this many datagrams are read per second (in slices of ``BUDGET_SLICE_S``);
+#: beyond it the radio stops reading until the slice ends, and the kernel keeps what
+#: its buffer holds and drops the rest (``stats.kernel_dropped``). A fleet sends a few
+#: hundred frames a second; the budget only bites on a flood of frame-shaped junk that
+#: passes the frame filter, and keeps the agent from spending its core on it.
+READ_BUDGET_PER_S = 10_000
+BUDGET_SLICE_S = 0.02
 #: Receive buffer asked for (Linux caps it at ``net.core.rmem_max`` unless the process may
 #: force it); the default (≈ 200 kB) holds ≈ 0.2 s of a 1 MB/s flood.
 RCVBUF_BYTES = 4 * 1024 * 1024
@@ -153,6 +160,10 @@ class _UdpRadio:
         """Whether ``frame_filter`` runs in the kernel (else it is checked here)."""
         self.rcvbuf_bytes = 0
         """The receive buffer the kernel granted."""
+        self.read_budget_per_s = READ_BUDGET_PER_S
+        self._slice_end = 0.0
+        self._slice_left = 0
+        self._resume_handle: asyncio.TimerHandle | None = None
         self._closed = False
         self._lost = False
 
@@ -224,11 +235,16 @@ class _UdpRadio:
     def _drain(self) -> None:
         """The socket is readable: read up to ``DRAIN_BATCH`` datagrams, then let the loop
         run its other callbacks (it calls us again while data waits)."""
-        sock = self._recv_sock
-        if sock is None:
+        sock, loop = self._recv_sock, self._loop
+        if sock is None or loop is None:
             return
+        now = loop.time()
+        if now >= self._slice_end:
+            self._slice_end = now + BUDGET_SLICE_S
+            self._slice_left = max(1, round(self.read_budget_per_s * BUDGET_SLICE_S))
         bufsize = self.max_frame_bytes + 1  # one more: a longer datagram shows as oversize
-        for _ in range(DRAIN_BATCH):
+        for _ in range(min(DRAIN_BATCH, self._slice_left)):
+            self._slice_left -= 1
             try:
                 data, anc, _flags, addr = sock.recvmsg(bufsize, _ANC_BYTES)
             except (BlockingIOError, InterruptedError):
@@ -243,6 +259,16 @@ class _UdpRadio:
                 if level == socket.SOL_SOCKET and kind == _SO_RXQ_OVFL and len(value) >= 4:
                     self.stats.kernel_dropped = int.from_bytes(value[:4], sys.byteorder)
             self._on_datagram(data, (str(addr[0]), int(addr[1])))
+        if self._slice_left <= 0 and self._resume_handle is None:
+            # Over budget: stop reading (no wake-ups either) until the slice ends.
+            self.stats.drop("throttled_slices")
+            loop.remove_reader(sock.fileno())
+            self._resume_handle = loop.call_at(self._slice_end, self._resume)
+
+    def _resume(self) -> None:
+        self._resume_handle = None
+        if self._loop is not None and self._recv_sock is not None and not self._closed:
+            self._loop.add_reader(self._recv_sock.fileno(), self._drain)
 
     def _on_datagram(self, data: bytes, source: tuple[str, int]) -> None:
         if source == self.own_source:
@@ -268,6 +294,9 @@ class _UdpRadio:
         self._queue.put_nowait(None)
 
     def _stop_reading(self) -> None:
+        if self._resume_handle is not None:
+            self._resume_handle.cancel()
+            self._resume_handle = None
         if self._loop is not None and self._recv_sock is not None:
             with contextlib.suppress(Exception):
                 self._loop.remove_reader(self._recv_sock.fileno())
