@@ -98,10 +98,10 @@ def _base_start(port: int, key: Path) -> subprocess.CompletedProcess[str]:
 def test_four_agents_fly_the_crossing_through_a_flood(when: str, tmp_path: Path) -> None:
     port = free_port()
     key, profiles, logs = _profiles(tmp_path, port)
+    run = [sys.executable, "-m", "swarm_agent", "run", "--log-dir", str(logs), "--quiet"]
     agents = [
         subprocess.Popen(
-            [sys.executable, "-m", "swarm_agent", "run", "--profile", str(p)]
-            + ["--log-dir", str(logs), "--quiet"],
+            [*run, "--profile", str(p)],
             stdout=subprocess.DEVNULL,
             stderr=subprocess.PIPE,
             text=True,
@@ -111,9 +111,7 @@ def test_four_agents_fly_the_crossing_through_a_flood(when: str, tmp_path: Path)
     flood: subprocess.Popen[str] | None = None
     try:
         log_paths = [logs / f"uav{i}.jsonl" for i in range(1, 5)]
-        _wait(
-            lambda: all("AT_START" in _states(p) for p in log_paths), 90, "all four AT_START"
-        )
+        _wait(lambda: all("AT_START" in _states(p) for p in log_paths), 90, "all four AT_START")
         t_start = time.monotonic()
         if when == "during_start":
             flood = _flooder(port)
