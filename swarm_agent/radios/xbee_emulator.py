@@ -74,6 +74,14 @@ TX_NO_ACK = 0x01
 TX_CCA_FAILURE = 0x02
 TX_PAYLOAD_TOO_LARGE = 0x74
 
+#: Air time of a frame beyond its payload, bytes: PHY preamble, start and length (6),
+#: MAC header with short addresses and PAN id (9), FCS (2), the 802.15.4 inter-frame
+#: space and a mean CSMA backoff (≈ 14 byte times at 250 kbit/s).
+AIR_OVERHEAD_BYTES = 31
+#: A transmission that would wait longer than this for a free channel fails its clear
+#: channel assessment (802.15.4: at most 4 backoffs of up to 7 × 320 µs each ≈ 9 ms).
+MAX_CSMA_WAIT_S = 0.009
+
 BROADCAST_64 = 0x000000000000FFFF
 BROADCAST_16 = 0xFFFF
 NO_SHORT_ADDRESS = 0xFFFE
@@ -173,6 +181,8 @@ class EmulatorStats:
     unknown_commands: dict[str, int] = field(default_factory=dict)
     serial_overflows: int = 0
     bad_frames: int = 0
+    air_busy: int = 0
+    """Transmissions refused (TX status CCA failure) because the channel was full."""
 
 
 def _u(value: int, n: int) -> bytes:
@@ -261,7 +271,11 @@ class XBeeEmulator:
     ``short_addresses`` gives module i the 16-bit address i + 1 (receivers get 0x81
     frames), otherwise MY = 0xFFFE (receivers get 0x80 frames with the 64-bit source);
     ``encryption`` sets EE = 1, which lowers NP to 95 bytes (the payload itself is not
-    encrypted: every module would share the key anyway). Every frame a module sends to
+    encrypted: every module would share the key anyway). ``air_kbps`` (none: unlimited)
+    makes the modules share one channel of that rate: each frame occupies it for its
+    payload plus ``AIR_OVERHEAD_BYTES``, frames are sent one after the other, arrive when
+    their transmission ends, and one that would wait longer than ``MAX_CSMA_WAIT_S``
+    for the channel fails with a CCA-failure status. Every frame a module sends to
     its host leaves ``latency_s`` after its cause, as a real module needs air and
     processing time; with no delay at all, digi-xbee's synchronous requests (AT commands
     on open) sometimes miss their answer and sleep their whole timeout.
@@ -277,7 +291,10 @@ class XBeeEmulator:
         short_addresses: bool = True,
         encryption: bool = False,
         latency_s: float = 0.002,
+        air_kbps: float | None = None,
     ) -> None:
+        if air_kbps is not None and not air_kbps > 0:
+            raise ValueError(f"air_kbps must be > 0, got {air_kbps}")
         if latency_s < 0:
             raise ValueError(f"latency_s must not be negative, got {latency_s}")
         if n_modules < 1:
@@ -287,6 +304,8 @@ class XBeeEmulator:
         self.escaped = escaped
         self.loss = loss
         self.latency_s = latency_s
+        self.air_kbps = air_kbps
+        self._air_free = 0.0
         self._scheduled: list[tuple[float, int, _Module, bytes]] = []
         self._jammed: dict[int, int] = {}
         self._sequence = itertools.count()
@@ -422,12 +441,13 @@ class XBeeEmulator:
                 if m.plugged and m.pending:
                     self._flush(m)
 
-    def _emit(self, m: _Module, frame_data: bytes) -> None:
-        """Send a frame to module ``m``'s host after the configured latency."""
-        if self.latency_s == 0:
+    def _emit(self, m: _Module, frame_data: bytes, air_s: float = 0.0) -> None:
+        """Send a frame to module ``m``'s host after the configured latency (and
+        ``air_s`` on the air)."""
+        if self.latency_s == 0 and air_s == 0:
             m.queue_frame(frame_data, self.stats)
             return
-        due = time.monotonic() + self.latency_s
+        due = time.monotonic() + self.latency_s + air_s
         heapq.heappush(self._scheduled, (due, next(self._sequence), m, frame_data))
 
     def _read(self, m: _Module) -> None:
@@ -546,6 +566,18 @@ class XBeeEmulator:
         if m.index in self._jammed:
             self._status(m, frame_id, self._jammed[m.index], extended)
             return
+        air_s = 0.0
+        if self.air_kbps is not None:
+            now = time.monotonic()
+            start = max(now, self._air_free)
+            if start - now > MAX_CSMA_WAIT_S:
+                self.stats.air_busy += 1
+                self._status(m, frame_id, TX_CCA_FAILURE, extended)
+                return
+            self._air_free = start + (len(payload) + AIR_OVERHEAD_BYTES) * 8 / (
+                self.air_kbps * 1000.0
+            )
+            air_s = self._air_free - now
         if broadcast:
             targets: Iterable[_Module] = (o for o in self._modules if o is not m)
         else:
@@ -574,7 +606,7 @@ class XBeeEmulator:
                 self.stats.lost += 1
                 continue
             self.stats.delivered += 1
-            self._emit(o, rx)
+            self._emit(o, rx, air_s)
             reached = True
         # A broadcast is never acknowledged, so the sender always hears success.
         self._status(m, frame_id, TX_SUCCESS if broadcast or reached else TX_NO_ACK, extended)
@@ -605,6 +637,12 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="MY = 0xFFFE on every module (receivers get 0x80 frames)",
     )
+    p.add_argument(
+        "--air-kbps",
+        type=float,
+        default=None,
+        help="share one channel of this rate (802.15.4: 250); default: unlimited",
+    )
     args = p.parse_args(argv)
     try:
         emulator = XBeeEmulator(
@@ -613,6 +651,7 @@ def main(argv: list[str] | None = None) -> int:
             loss=args.loss,
             seed=args.seed,
             short_addresses=not args.long_addresses,
+            air_kbps=args.air_kbps,
         )
     except ValueError as exc:
         p.error(str(exc))
