@@ -27,6 +27,8 @@ TOP_SOURCES = 3
 MAX_TRACKED_SOURCES = 256
 #: Radio drops that are not news.
 _QUIET_DROPS = frozenset({"own"})
+#: Radio counters that count something other than frames (reported, not summed).
+_NOT_FRAMES = frozenset({"throttled_slices"})
 
 FLEET_FRAME_FILTER = FrameFilter(msg.FRAME_PREFIX, frozenset(msg.FRAME_BYTES.values()))
 """Magic, format version and the frame lengths of the fleet's messages."""
@@ -83,8 +85,12 @@ class RejectionSummary:
         self._kernel = kernel_now or 0
         sources = self._sources.most_common(TOP_SOURCES)
         self._sources = Counter()
-        total = sum(rejected.values()) + sum(dropped.values()) + max(kernel, 0)
-        if total == 0:
+        total = (
+            sum(rejected.values())
+            + sum(n for r, n in dropped.items() if r not in _NOT_FRAMES)
+            + max(kernel, 0)
+        )
+        if total == 0 and not dropped:
             return None
         self.summaries += 1
         self.total_refused += total
