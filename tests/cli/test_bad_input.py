@@ -181,6 +181,35 @@ CASES: list[tuple[list[str], str, list[str]]] = [
         "--repeat must be >= 1",
         [],
     ),
+    (
+        [
+            *["base", "start", "--radio", "udp-broadcast://:47000", "--key", "good.key"],
+            "--expect",
+            "1,x",
+        ],
+        "--expect: 'x' is not a UAV id",
+        [],
+    ),
+    (
+        [
+            *["base", "land", "--radio", "udp-broadcast://:47000", "--key", "good.key"],
+            "--expect",
+            "4-2",
+        ],
+        "must be UAV ids 1..65535, low to high",
+        [],
+    ),
+    (
+        [
+            *["base", "stop", "--radio", "udp-broadcast://:47000", "--key", "good.key"],
+            "--target",
+            "3",
+            "--expect",
+            "1",
+        ],
+        "--expect names UAVs other than --target 3",
+        [],
+    ),
     (["fleet", "check", "missing.toml"], "missing.toml: no such file", []),
     (["fleet", "check", "adir"], "adir: is a directory", []),
     (["fleet", "check", "bad.toml"], "invalid TOML", []),
