@@ -100,6 +100,8 @@ class UavLog:
     alarm_reason: str | None
     radio: dict[str, Any]
     warnings: list[str] = field(default_factory=list)
+    goal_blocked_s: float | None = None
+    """When the agent first reported its goal blocked (``goal_blocked``), wall-aligned."""
 
     @property
     def start_s(self) -> float:
@@ -241,6 +243,7 @@ def read_uav_log(path: Path, clock_offset_s: float = 0.0) -> UavLog:
     reached = 0
     at_goal_time: float | None = None
     stop: dict[str, Any] | None = None
+    goal_blocked: float | None = None
     unordered = 0
     for r in session[1:]:
         ev = r.get("event")
@@ -267,6 +270,8 @@ def read_uav_log(path: Path, clock_offset_s: float = 0.0) -> UavLog:
                 at_goal_time = float(r["mission_time_s"])
         elif ev == "agent_stop":
             stop = r
+        elif ev == "goal_blocked" and goal_blocked is None:
+            goal_blocked = _num(r, "t", path) + offset
     if unordered:
         warnings.append(f"{path}: skipped {unordered} telemetry record(s) out of time order")
     if not times:
@@ -295,6 +300,7 @@ def read_uav_log(path: Path, clock_offset_s: float = 0.0) -> UavLog:
         alarm_reason=stop.get("alarm_reason") if stop is not None else None,
         radio=radio if isinstance(radio, dict) else {},
         warnings=warnings,
+        goal_blocked_s=goal_blocked,
     )
 
 
@@ -453,6 +459,11 @@ def flight_metrics(
     m["final_states"] = {str(log.uav_id): log.final_state for log in logs}
     m["incomplete"] = [log.uav_id for log in logs if log.final_state is None]
     m["alarms"] = {str(log.uav_id): log.alarm_reason for log in logs if log.alarm_reason}
+    m["goal_blocked"] = {
+        str(log.uav_id): round(log.goal_blocked_s - epoch, 3)
+        for log in logs
+        if log.goal_blocked_s is not None
+    }
     rejected: dict[str, int] = {}
     for log in logs:
         for k, v in (log.radio.get("rejected") or {}).items():

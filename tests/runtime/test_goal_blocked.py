@@ -20,6 +20,7 @@ from swarm_agent.radios.mem import MemoryMedium, MemoryRadio
 from swarm_agent.runtime.agent import Agent, AgentResult
 from swarm_agent.runtime.base_station import BASE_STATION_ID, BaseStation
 from swarm_agent.runtime.config import AgentConfig, LogSettings, SafetyLimits
+from swarm_agent.sim.flight_report import write_flight_report
 from swarm_agent.sim.vloop import run_virtual
 from swarm_agent.vehicles.factory import open_vehicle
 
@@ -102,6 +103,9 @@ def test_a_uav_whose_goal_is_occupied_holds_then_goes_on_when_it_is_free(
     assert blocked[0]["blocker"] == 2 and blocked[0]["action"] == "hold"
     assert blocked[0]["occupied_s"] >= BLOCKED_S
     assert any(r["event"] == "goal_unblocked" for r in records)
+    # `swarm-agent report` on the log says so too.
+    m = write_flight_report(tmp_path, tmp_path / "report", figures=False).metrics
+    assert list(m["goal_blocked"]) == ["1"] and m["goal_blocked"]["1"] > BLOCKED_S
 
 
 def test_with_action_land_it_lands_instead_of_circling() -> None:
