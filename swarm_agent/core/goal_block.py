@@ -8,8 +8,10 @@ reach it: the planner's right turns then take it round and round the hovering UA
 as long as the battery lasts. ``GoalBlockWatch`` tells that case apart: the goal has
 been *occupied* — a UAV of another flock (or any UAV, flying alone) within
 ``radius_m`` of the goal, slower than ``still_mps`` — without a break for ``after_s``,
-while this UAV is not at the goal. The agent then reports ``goal_blocked`` and holds
-or lands, as its profile says; when the occupant leaves, the watch says so.
+while this UAV is near the goal (within ``watch_within_m``: an occupant that may well
+leave before it arrives does not count) but not at it. The agent then reports
+``goal_blocked`` and holds or lands, as its profile says; when the occupant leaves, the
+watch says so.
 """
 
 from __future__ import annotations
@@ -44,13 +46,22 @@ class GoalBlock:
 class GoalBlockWatch:
     """Watches one UAV's goal; ``update`` once per planner tick."""
 
-    def __init__(self, after_s: float, radius_m: float, still_mps: float = STILL_MPS) -> None:
+    def __init__(
+        self,
+        after_s: float,
+        radius_m: float,
+        still_mps: float = STILL_MPS,
+        watch_within_m: float = math.inf,
+    ) -> None:
         if not (math.isfinite(after_s) and after_s > 0):
             raise ValueError(f"after_s must be finite and > 0, got {after_s}")
         if not (math.isfinite(radius_m) and radius_m > 0):
             raise ValueError(f"radius_m must be finite and > 0, got {radius_m}")
         if not still_mps >= 0:
             raise ValueError(f"still_mps must be >= 0, got {still_mps}")
+        if not watch_within_m > 0:
+            raise ValueError(f"watch_within_m must be > 0, got {watch_within_m}")
+        self.watch_within_m = watch_within_m
         self.after_s = after_s
         self.radius_m = radius_m
         self.still_mps = still_mps
@@ -64,14 +75,19 @@ class GoalBlockWatch:
     ) -> tuple[int, float] | None:
         """The still neighbour nearest to the goal within ``radius_m``: (id, distance)."""
         best: tuple[int, float] | None = None
+        r2, v2 = self.radius_m**2, self.still_mps**2
+        gn, ge = goal_ne
         for n in neighbours:
+            dn, de = n.position_ne[0] - gn, n.position_ne[1] - ge
+            d2 = dn * dn + de * de
+            if d2 > r2 or (best is not None and d2 >= best[1] ** 2):
+                continue
             if own_flock != 0 and n.flock == own_flock:
                 continue  # flock members share the goal by design
-            if math.hypot(n.velocity_ne[0], n.velocity_ne[1]) > self.still_mps:
+            vn, ve = n.velocity_ne
+            if vn * vn + ve * ve > v2:
                 continue
-            d = math.hypot(n.position_ne[0] - goal_ne[0], n.position_ne[1] - goal_ne[1])
-            if d <= self.radius_m and (best is None or d < best[1]):
-                best = (n.id, d)
+            best = (n.id, math.sqrt(d2))
         return best
 
     def update(
@@ -81,17 +97,21 @@ class GoalBlockWatch:
         own_flock: int,
         neighbours: Sequence[NeighbourEstimate],
         arrived: bool,
+        goal_distance_m: float = 0.0,
     ) -> GoalBlock | None:
         """Feed one tick; a ``GoalBlock`` when the verdict changes, else None.
 
-        ``arrived``: the planner says this UAV is at the goal (nothing is blocked then).
+        ``arrived``: the planner says this UAV is at the goal (nothing is blocked then);
+        ``goal_distance_m``: how far it is from it (beyond ``watch_within_m`` the watch
+        rests).
         """
         if goal_ne != self._goal:  # a new goal: start afresh
             self._goal = goal_ne
             self._since = None
             if self.blocked:
                 return self._clear(now)
-        occ = None if arrived else self.occupant(goal_ne, own_flock, neighbours)
+        watching = not arrived and goal_distance_m <= self.watch_within_m
+        occ = self.occupant(goal_ne, own_flock, neighbours) if watching else None
         if occ is None:
             if self.blocked:
                 return self._clear(now)

@@ -120,7 +120,9 @@ class Agent:
         self._mode_grace_s = 0.0
         self._last_ts: float | None = None
         self.goal_watch = GoalBlockWatch(
-            config.safety.goal_blocked_s, config.params.safety_distance_m
+            config.safety.goal_blocked_s,
+            p.safety_distance_m,
+            watch_within_m=p.safety_distance_m + p.reaction_distance_m,
         )
         self.goal_blocked_s: float | None = None
         self._hold_ne: tuple[float, float] | None = None
@@ -567,16 +569,16 @@ class Agent:
         estimates = self.table.estimates(own, now, self.params.comm_period_s)
         goal = self.mission.current_goal
         d = decide(own, goal, estimates, self.params, now)
-        block = self.goal_watch.update(now, goal, self.cfg.flock, estimates, d.arrived)
+        block = self.goal_watch.update(
+            now, goal, self.cfg.flock, estimates, d.arrived, d.goal_distance_m
+        )
         if block is not None:
             self._on_goal_block(block, own.position_ne)
             if self.mission.state is not MissionState.FLYING:
                 return
         if self._hold_ne is not None:
-            # Goal blocked: hold here — still avoiding anyone who comes close.
-            d = decide(own, self._hold_ne, estimates, self.params, now)
-            if d.arrived:
-                d = replace(d, waypoint_ne=self._hold_ne, arrived=False)
+            # Goal blocked: hover here, as the UAV on the goal does (others avoid both).
+            d = replace(d, waypoint_ne=self._hold_ne, arrived=False)
         self.decision = d
         if self.cfg.logging.log_decisions and self.log.sink is not None:
             self.log.debug("decision", **d.to_log_dict())

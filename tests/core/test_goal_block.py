@@ -76,8 +76,20 @@ def test_an_interruption_restarts_the_clock_and_arrival_or_a_new_goal_resets() -
     assert ev is not None and ev.kind == "cleared"
 
 
+def test_the_watch_rests_while_the_uav_is_far_from_its_goal() -> None:
+    w = GoalBlockWatch(after_s=5.0, radius_m=5.0, watch_within_m=15.0)
+    occupant = [_n(7, (20.0, 0.0))]
+    for k in range(100):  # 10 s, 40 m away: the occupant may leave before it arrives
+        assert w.update(0.1 * k, GOAL, 0, occupant, False, goal_distance_m=40.0) is None
+    events = [w.update(10.0 + 0.1 * k, GOAL, 0, occupant, False, 12.0) for k in range(60)]
+    assert [e.kind for e in events if e is not None] == ["blocked"]
+    assert events.index(next(e for e in events if e is not None)) == 50  # 5 s once near
+
+
 def test_bad_parameters() -> None:
     with pytest.raises(ValueError, match="after_s"):
         GoalBlockWatch(after_s=0.0, radius_m=5.0)
     with pytest.raises(ValueError, match="radius_m"):
         GoalBlockWatch(after_s=1.0, radius_m=float("nan"))
+    with pytest.raises(ValueError, match="watch_within_m"):
+        GoalBlockWatch(after_s=1.0, radius_m=5.0, watch_within_m=0.0)
