@@ -1,4 +1,4 @@
-"""``swarm-agent base start|stop|land --radio URL --key FILE``: the base station."""
+"""``swarm-agent base start|stop|land|watch --radio URL --key FILE``: the base station."""
 
 from __future__ import annotations
 
@@ -16,14 +16,19 @@ if TYPE_CHECKING:
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    p = sub.add_parser("base", help="send START/STOP/LAND to the UAVs")
-    p.add_argument("command", choices=["start", "stop", "land"])
-    p.add_argument("--radio", required=True, help="radio URL, e.g. udp-broadcast://:47000")
-    p.add_argument("--key", type=Path, required=True, help="fleet key file")
-    p.add_argument("--target", type=int, default=0, help="UAV id (0: all, the default)")
-    p.add_argument("--repeat", type=int, default=3, help="send this many times (lossy links)")
-    p.add_argument("--listen", type=float, default=2.5, help="seconds to watch for responses")
-    p.set_defaults(func=run)
+    base = sub.add_parser("base", help="send START/STOP/LAND to the UAVs, or watch them")
+    commands = base.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name in ("start", "stop", "land"):
+        p = commands.add_parser(name, help=f"broadcast {name.upper()}")
+        p.add_argument("--radio", required=True, help="radio URL, e.g. udp-broadcast://:47000")
+        p.add_argument("--key", type=Path, required=True, help="fleet key file")
+        p.add_argument("--target", type=int, default=0, help="UAV id (0: all, the default)")
+        p.add_argument("--repeat", type=int, default=3, help="send this many times (lossy links)")
+        p.add_argument("--listen", type=float, default=2.5, help="seconds to watch for responses")
+        p.set_defaults(func=run)
+    from swarm_agent.cli.watch import register_watch
+
+    register_watch(commands)
 
 
 def run(args: argparse.Namespace) -> int:

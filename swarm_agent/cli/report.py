@@ -2,7 +2,9 @@
 or a flight's trajectory.csv, metrics.json and figures from the agents' logs in DIR.
 
 The folder's kind decides: ``runs.csv`` → sweep report; ``*.jsonl`` agent logs (a
-``fleet collect`` folder, ``sim --logs``'s ``logs/``, ``run``'s log dir) → flight report.
+``fleet collect`` folder, ``sim --logs``'s ``logs/``, ``run``'s log dir) → flight report;
+a ``base watch --log`` file (or a folder holding one and no agent logs) → flight report
+from what the ground heard. Flight reports also write the animated ``replay.html``.
 May import ``swarm_agent.sim.sweep``, ``swarm_agent.sim.flight_report`` and the
 standard library.
 """
@@ -28,12 +30,15 @@ def register(subparsers: Any) -> None:
         ),
     )
     p.add_argument(
-        "dir", metavar="DIR", help="output directory of swarm-agent sweep, or a folder of logs"
+        "dir",
+        metavar="DIR",
+        help="output directory of swarm-agent sweep, a folder of logs, or a base watch log",
     )
     p.add_argument(
         "--out", type=Path, help="where a flight report goes (default DIR; not for sweeps)"
     )
     p.add_argument("--no-figures", action="store_true", help="flight report: skip the PNGs")
+    p.add_argument("--no-replay", action="store_true", help="flight report: skip replay.html")
     p.set_defaults(func=run)
 
 
@@ -42,11 +47,22 @@ def run(args: argparse.Namespace) -> int:
     from swarm_agent.sim.sweep import GridError, write_report
 
     out = Path(args.dir)
+    if out.is_file():
+        return _watched(out, args)
     if not out.is_dir():
-        raise UsageError(f"{out}: not a directory")
+        raise UsageError(f"{out}: no such file or directory")
     if not (out / "runs.csv").exists():
-        from swarm_agent.sim.flight_report import is_flight_folder
+        from swarm_agent.sim.flight_report import find_logs, is_flight_folder
+        from swarm_agent.watch.report import find_watch_logs
 
+        watched = find_watch_logs(out)
+        if watched and len(watched) == len(find_logs(out)):
+            if len(watched) > 1:
+                raise UsageError(
+                    f"{out}: {len(watched)} base watch logs; name one: "
+                    + ", ".join(str(p) for p in watched)
+                )
+            return _watched(watched[0], args, default_out=out)
         if is_flight_folder(out):
             return _flight(out, args)
         raise UsageError(f"{out}: no runs.csv (a sweep) and no *.jsonl agent logs (a flight)")
@@ -68,15 +84,44 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _flight(folder: Path, args: argparse.Namespace) -> int:
-    import sys
+def _watched(log: Path, args: argparse.Namespace, default_out: Path | None = None) -> int:
+    """A flight report from a ``base watch --log`` file."""
+    from swarm_agent.sim.flight_report import FlightReportError
+    from swarm_agent.watch.report import is_watch_log, write_watch_report
 
+    if not is_watch_log(log):
+        raise UsageError(f"{log}: not a base watch log (its first record is no watch_start)")
+    out = args.out if args.out is not None else (default_out or log.parent)
+    try:
+        rep = write_watch_report(
+            log,
+            out,
+            figures=not getattr(args, "no_figures", False),
+            replay=not getattr(args, "no_replay", False),
+        )
+    except FlightReportError as exc:
+        raise UsageError(str(exc)) from None
+    return _print_flight(rep)
+
+
+def _flight(folder: Path, args: argparse.Namespace) -> int:
     from swarm_agent.sim.flight_report import FlightReportError, write_flight_report
 
     try:
-        rep = write_flight_report(folder, args.out, figures=not getattr(args, "no_figures", False))
+        rep = write_flight_report(
+            folder,
+            args.out,
+            figures=not getattr(args, "no_figures", False),
+            replay=not getattr(args, "no_replay", False),
+        )
     except FlightReportError as exc:
         raise UsageError(str(exc)) from None
+    return _print_flight(rep)
+
+
+def _print_flight(rep: Any) -> int:
+    import sys
+
     for w in rep.warnings:
         print(f"warning: {w}", file=sys.stderr)
     m = rep.metrics

@@ -21,6 +21,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--realtime", action="store_true", help="run at wall-clock speed")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--logs", action="store_true", help="also write each agent's JSON-lines log")
+    p.add_argument("--no-replay", action="store_true", help="skip the animated replay.html")
+    p.add_argument("--web", metavar="HOST:PORT", help="with --realtime: serve the live page there")
     p.set_defaults(func=run)
 
 
@@ -35,6 +37,16 @@ def run(args: argparse.Namespace) -> int:
         print(f"warning: {w}", file=sys.stderr)
     if args.out.exists() and not args.out.is_dir():
         raise UsageError(f"--out {args.out}: exists and is not a directory")
+    observer = None
+    if args.web is not None:
+        if not args.realtime:
+            raise UsageError("--web needs --realtime (in virtual time the flight is over at once)")
+        from swarm_agent.watch.live_sim import web_observer
+
+        try:
+            observer = web_observer(args.web, scenario)
+        except ValueError as exc:
+            raise UsageError(str(exc)) from None
     t0 = time.perf_counter()
     metrics = run_scenario(
         scenario,
@@ -43,6 +55,8 @@ def run(args: argparse.Namespace) -> int:
         figures=not args.no_figures,
         realtime=args.realtime,
         logs=args.logs,
+        replay=not args.no_replay,
+        observer=observer,
     )
     wall = time.perf_counter() - t0
     summary = {

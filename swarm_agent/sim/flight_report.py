@@ -467,7 +467,11 @@ def flight_metrics(
 
 
 def write_flight_report(
-    folder: str | Path, out_dir: str | Path | None = None, *, figures: bool = True
+    folder: str | Path,
+    out_dir: str | Path | None = None,
+    *,
+    figures: bool = True,
+    replay: bool = False,
 ) -> FlightReport:
     """Read the logs under ``folder``; write trajectory.csv, metrics.json, figures.
 
@@ -504,6 +508,11 @@ def write_flight_report(
 
         goals = {log.uav_id: list(log.goals) for log in logs}
         paths += render_run(out, traj, metrics, logs[0].params, goals=goals)
+    if replay:
+        from swarm_agent.watch.replay import write_replay
+
+        goals = {log.uav_id: list(log.goals) for log in logs}
+        paths.append(write_replay(out / "replay.html", traj, metrics, logs[0].params, goals))
     return FlightReport(out, metrics, traj, paths, warnings)
 
 

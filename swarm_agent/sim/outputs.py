@@ -19,13 +19,20 @@ def write_run_outputs(
     scenario: Scenario,
     *,
     figures: bool,
+    replay: bool = False,
 ) -> None:
-    """metrics.json, trajectory.csv and (optionally) the figures into ``out_dir``."""
+    """metrics.json, trajectory.csv and (optionally) the figures and the animated
+    ``replay.html`` into ``out_dir``. Sweeps never ask for the replay."""
     out_dir.mkdir(parents=True, exist_ok=True)
     write_csv(out_dir / "trajectory.csv", trajectory)
     write_metrics(out_dir / "metrics.json", metrics)
+    goals = {u.id: [tuple(g) for g in u.goals] for u in scenario.uavs}
+    params = scenario.params_for(scenario.uavs[0])
     if figures:
         from swarm_agent.sim.figures import render_run
 
-        goals = {u.id: [tuple(g) for g in u.goals] for u in scenario.uavs}
-        render_run(out_dir, trajectory, metrics, scenario.params_for(scenario.uavs[0]), goals=goals)
+        render_run(out_dir, trajectory, metrics, params, goals=goals)
+    if replay:
+        from swarm_agent.watch.replay import write_replay
+
+        write_replay(out_dir / "replay.html", trajectory, metrics, params, goals)

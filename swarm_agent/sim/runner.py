@@ -8,6 +8,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import hashlib
+from collections.abc import Callable, Coroutine
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -16,6 +17,7 @@ from swarm_agent.config.scenario import Scenario, load_scenario
 from swarm_agent.core import messages as msg
 from swarm_agent.core.geo import Origin
 from swarm_agent.core.mission import MissionState
+from swarm_agent.radios.base import Radio
 from swarm_agent.runtime.agent import Agent, AgentResult
 from swarm_agent.runtime.base_station import BASE_STATION_ID, BaseStation
 from swarm_agent.runtime.config import AgentConfig, LogSettings, SafetyLimits
@@ -29,6 +31,9 @@ from swarm_agent.sim.world import SimWorld, VehicleSpec, WorldSample
 
 #: Simulated wall clock = SIM_EPOCH_S + loop time (the wire needs Unix time after 2015).
 SIM_EPOCH_S = 1_800_000_000.0
+#: A coroutine run beside the flight on the base station's radio: (radio, keyring,
+#: wall clock, origin) — ``sim --web``'s live page listens there.
+Observer = Callable[[Radio, msg.Keyring, Callable[[], float], Origin], Coroutine[Any, Any, None]]
 #: How long the landed/finished agents get to land after the duration limit.
 SHUTDOWN_GRACE_S = 60.0
 
@@ -55,7 +60,12 @@ def _origin(scenario: Scenario) -> Origin:
 
 
 async def simulate(
-    scenario: Scenario, seed: int, *, log_dir: Path | None = None, sample_hz: float = 10.0
+    scenario: Scenario,
+    seed: int,
+    *,
+    log_dir: Path | None = None,
+    sample_hz: float = 10.0,
+    observer: Observer | None = None,
 ) -> SimRun:
     """Fly ``scenario`` once; must run on an event loop (virtual or real time)."""
     loop = asyncio.get_running_loop()
@@ -160,6 +170,11 @@ async def simulate(
         tasks = [tg.create_task(a.run(), name=f"agent{a.cfg.uav_id}") for a in agents]
         start_task = tg.create_task(starter(), name="base-start")
         fault_task = tg.create_task(faults.run(agents), name="faults")
+        watch_task = (
+            tg.create_task(observer(base.radio, keyring, wall, origin), name="observer")
+            if observer is not None
+            else None
+        )
         _, pending = await asyncio.wait(tasks, timeout=scenario.duration_limit_s)
         if pending:
             timed_out = True
@@ -174,6 +189,8 @@ async def simulate(
         start_task.cancel()
         fault_task.cancel()
         world_task.cancel()
+        if watch_task is not None:
+            watch_task.cancel()
     with contextlib.suppress(Exception):
         await base.radio.close()
 
@@ -215,9 +232,11 @@ def _sum_counts(dicts: Any) -> dict[str, int]:
     return out
 
 
-def write_outputs(run: SimRun, out_dir: Path, *, figures: bool) -> None:
-    """metrics.json, trajectory.csv and (optionally) the figures into ``out_dir``."""
-    write_run_outputs(out_dir, run.trajectory, run.metrics, run.scenario, figures=figures)
+def write_outputs(run: SimRun, out_dir: Path, *, figures: bool, replay: bool = False) -> None:
+    """metrics.json, trajectory.csv and (optionally) the figures and replay into ``out_dir``."""
+    write_run_outputs(
+        out_dir, run.trajectory, run.metrics, run.scenario, figures=figures, replay=replay
+    )
 
 
 def run_scenario(
@@ -228,12 +247,18 @@ def run_scenario(
     *,
     realtime: bool = False,
     logs: bool = False,
+    replay: bool = False,
+    observer: Observer | None = None,
 ) -> dict[str, Any]:
-    """Simulate ``scenario`` with ``seed``; write the outputs if ``out_dir``; return metrics."""
+    """Simulate ``scenario`` with ``seed``; write the outputs if ``out_dir``; return metrics.
+
+    ``observer`` runs beside the flight with the base station's radio (``sim --web``)."""
     log_dir = out_dir / "logs" if (out_dir is not None and logs) else None
-    run = run_virtual(simulate(scenario, seed, log_dir=log_dir), realtime=realtime)
+    run = run_virtual(
+        simulate(scenario, seed, log_dir=log_dir, observer=observer), realtime=realtime
+    )
     if out_dir is not None:
-        write_outputs(run, out_dir, figures=figures)
+        write_outputs(run, out_dir, figures=figures, replay=replay)
     return run.metrics
 
 

@@ -1,0 +1,526 @@
+"""``replay.html``: one self-contained page (plotly.js embedded, so it opens offline)
+animating a run — every UAV coloured by its mission state, with a short trail, on the
+map of the whole paths and goals; below it the swarm's closest distance over time with
+a cursor at the same instant; the violations marked on both. A time slider and play.
+
+Frames are downsampled to at most ``MAX_FRAMES`` (the trajectory's own 10 Hz for short
+runs), so a 100-UAV, 10-minute run stays a few megabytes. The figure is written as
+plotly JSON directly (no plotly Python figure objects: validating them is slow).
+May import numpy, plotly (for its JavaScript only), ``swarm_agent.sim`` and
+``swarm_agent.core.params``."""
+
+from __future__ import annotations
+
+import html
+import json
+import math
+import os
+import tempfile
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from swarm_agent.core.params import BehaviourParams
+from swarm_agent.sim.metrics import mission_mask, nearest_distances
+from swarm_agent.sim.trajectory import Trajectory
+
+#: At most this many animation frames.
+MAX_FRAMES = 400
+#: At most this many points per UAV in the static path lines.
+MAX_PATH_POINTS = 600
+#: Seconds of trail behind each UAV in the animation, and its points.
+TRAIL_S = 8.0
+TRAIL_POINTS = 8
+#: At most this many trail points over all frames and UAVs (big swarms: shorter trails).
+TRAIL_BUDGET = 200_000
+#: At most this many violations are marked (the closest ones).
+MAX_MARKED_VIOLATIONS = 200
+#: Above this many UAVs the markers carry no id labels (hover shows them).
+LABEL_UAVS = 30
+#: Milliseconds per frame when playing.
+FRAME_MS = 100
+
+STATE_COLOURS: dict[str, str] = {
+    "IDLE": "#9e9e9e",
+    "PREPARING": "#4fc3f7",
+    "AT_START": "#0288d1",
+    "FLYING": "#2e7d32",
+    "AT_GOAL": "#1565c0",
+    "LANDING": "#8e24aa",
+    "DONE": "#757575",
+    "ALARM": "#d50000",
+    "": "#bdbdbd",
+}
+
+FloatArray = npt.NDArray[np.float64]
+
+
+def frame_indices(t_s: FloatArray, max_frames: int = MAX_FRAMES) -> npt.NDArray[np.intp]:
+    """Sample indices of the animation frames: evenly spaced, the last sample included."""
+    n = len(t_s)
+    if n == 0:
+        return np.zeros(0, dtype=np.intp)
+    step = max(1, math.ceil(n / max_frames))
+    idx = np.arange(0, n, step, dtype=np.intp)
+    if idx[-1] != n - 1:
+        idx = np.append(idx, n - 1)
+    return idx
+
+
+def _r(a: npt.ArrayLike, nd: int = 2) -> list[Any]:
+    """A list for JSON: rounded, NaN → null."""
+    arr = np.round(np.asarray(a, dtype=float), nd)
+    out: list[Any] = arr.tolist()
+    if np.isnan(arr).any():
+        out = [None if (isinstance(v, float) and math.isnan(v)) else v for v in out]
+    return out
+
+
+def _paths(traj: Trajectory) -> dict[str, Any]:
+    """All paths as one grey line (NaN-separated per UAV)."""
+    step = max(1, math.ceil(traj.n_samples / MAX_PATH_POINTS))
+    xs: list[Any] = []
+    ys: list[Any] = []
+    for k in range(traj.n_uavs):
+        xs += [*_r(traj.east_m[::step, k], 2), None]
+        ys += [*_r(traj.north_m[::step, k], 2), None]
+    return {
+        "type": "scatter",
+        "mode": "lines",
+        "x": xs,
+        "y": ys,
+        "name": "paths",
+        "line": {"color": "rgba(120,144,156,0.45)", "width": 1},
+        "hoverinfo": "skip",
+        "xaxis": "x",
+        "yaxis": "y",
+    }
+
+
+def write_replay(
+    path: Path,
+    traj: Trajectory,
+    metrics: Mapping[str, Any],
+    params: BehaviourParams,
+    goals: Mapping[int, Sequence[Sequence[float]]] | None = None,
+    *,
+    max_frames: int = MAX_FRAMES,
+) -> Path:
+    """Write ``replay.html`` for ``traj`` (atomically); returns ``path``."""
+    page = replay_html(traj, metrics, params, goals, max_frames=max_frames)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(page)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def figure(
+    traj: Trajectory,
+    metrics: Mapping[str, Any],
+    params: BehaviourParams,
+    goals: Mapping[int, Sequence[Sequence[float]]] | None = None,
+    *,
+    max_frames: int = MAX_FRAMES,
+) -> dict[str, Any]:
+    """The plotly figure (``data``, ``layout``, ``frames``) as plain JSON."""
+    n = traj.n_uavs
+    t = traj.t_s
+    ids = list(traj.uav_ids)
+    mask = mission_mask(traj)
+    nearest = nearest_distances(traj, mask)
+    have = np.isfinite(nearest).any(axis=1)
+    closest = np.full(len(t), np.nan)
+    closest[have] = np.nanmin(nearest[have], axis=1)
+    frames_at = frame_indices(t, max_frames)
+    period = float(np.median(np.diff(t))) if len(t) > 1 else 0.1
+    trail_step = max(1, round(TRAIL_S / TRAIL_POINTS / period))
+
+    data: list[dict[str, Any]] = [_paths(traj)]
+    gx: list[float] = []
+    gy: list[float] = []
+    gtext: list[str] = []
+    for uid, gl in (goals or {}).items():
+        for g in gl:
+            gx.append(float(g[1]))
+            gy.append(float(g[0]))
+            gtext.append(f"goal of uav {uid}")
+    data.append(
+        {
+            "type": "scatter",
+            "mode": "markers",
+            "x": _r(gx),
+            "y": _r(gy),
+            "text": gtext,
+            "name": "goals",
+            "marker": {"symbol": "x-thin-open", "size": 9, "color": "#37474f"},
+            "hoverinfo": "text",
+        }
+    )
+    # Violations: where and when each violating pair came closest.
+    vx: list[float] = []
+    vy: list[float] = []
+    vt: list[float] = []
+    vd: list[float] = []
+    vtext: list[str] = []
+    marked = sorted(
+        metrics.get("violations", []) or [], key=lambda v: float(v.get("min_distance_m", 0.0))
+    )[:MAX_MARKED_VIOLATIONS]
+    for v in marked:
+        try:
+            a, b = (traj.index(int(u)) for u in v["uavs"])
+        except (KeyError, ValueError, TypeError):
+            continue
+        both = mask[:, a] & mask[:, b]
+        if not both.any():
+            continue
+        dn = traj.north_m[:, a] - traj.north_m[:, b]
+        de = traj.east_m[:, a] - traj.east_m[:, b]
+        dd = traj.down_m[:, a] - traj.down_m[:, b]
+        d = np.where(both, np.sqrt(dn * dn + de * de + dd * dd), np.inf)
+        k = int(np.argmin(d))
+        vx.append(float((traj.east_m[k, a] + traj.east_m[k, b]) / 2))
+        vy.append(float((traj.north_m[k, a] + traj.north_m[k, b]) / 2))
+        vt.append(float(t[k]))
+        vd.append(float(d[k]))
+        vtext.append(
+            f"{v.get('kind', 'violation')}: uav {v['uavs'][0]} – uav {v['uavs'][1]} "
+            f"{d[k]:.2f} m < {float(v.get('limit_m', math.nan)):g} m at {t[k]:.1f} s"
+        )
+    data.append(
+        {
+            "type": "scatter",
+            "mode": "markers",
+            "x": _r(vx),
+            "y": _r(vy),
+            "text": vtext,
+            "name": f"violations ({len(metrics.get('violations', []) or [])})",
+            "marker": {
+                "symbol": "circle-open",
+                "size": 22,
+                "color": "#d50000",
+                "line": {"width": 3},
+            },
+            "hoverinfo": "text",
+        }
+    )
+    # Legend entries for the state colours (the markers themselves take many colours).
+    present = {traj.state_names[int(c)] for c in np.unique(traj.state_codes)}
+    for name, colour in STATE_COLOURS.items():
+        if name and name in present:
+            data.append(
+                {
+                    "type": "scatter",
+                    "mode": "markers",
+                    "x": [None],
+                    "y": [None],
+                    "name": name,
+                    "marker": {"color": colour, "size": 10},
+                    "legendgroup": "states",
+                }
+            )
+    # Distance panel.
+    data.append(
+        {
+            "type": "scatter",
+            "mode": "lines",
+            "x": _r(t, 2),
+            "y": _r(closest, 2),
+            "name": "closest distance",
+            "line": {"color": "#37474f", "width": 1.5},
+            "xaxis": "x2",
+            "yaxis": "y2",
+            "hovertemplate": "%{x:.1f} s: %{y:.2f} m<extra>closest</extra>",
+        }
+    )
+    data.append(
+        {
+            "type": "scatter",
+            "mode": "markers",
+            "x": _r(vt),
+            "y": _r(vd),
+            "text": vtext,
+            "name": "violations",
+            "showlegend": False,
+            "marker": {"symbol": "x", "size": 10, "color": "#d50000"},
+            "xaxis": "x2",
+            "yaxis": "y2",
+            "hoverinfo": "text",
+        }
+    )
+    finite = closest[np.isfinite(closest)]
+    y_max = float(max(finite.max() if finite.size else 0.0, params.avoidance_radius_m) * 1.1)
+
+    # Marker colours are state numbers on a stepped colour scale: one digit per UAV
+    # and frame, where colour strings would dominate the file.
+    order = list(STATE_COLOURS)
+    lut = np.array([order.index(str(x)) if str(x) in order else 0 for x in traj.state_names])
+    codes = lut[traj.state_codes] if n else np.zeros((len(t), 0), dtype=int)
+    m = len(order)
+    scale = []
+    for j, name in enumerate(order):
+        scale += [[j / m, STATE_COLOURS[name]], [(j + 1) / m, STATE_COLOURS[name]]]
+
+    def uav_trace(k: int) -> dict[str, Any]:
+        return {
+            "x": _r(traj.east_m[k]),
+            "y": _r(traj.north_m[k]),
+            "marker": {"color": codes[k].tolist()},
+        }
+
+    # Trails cost points × UAVs × frames: shorten them for big swarms.
+    trail_points = max(2, min(TRAIL_POINTS, TRAIL_BUDGET // max(1, n * len(frames_at))))
+
+    def trail_trace(k: int) -> dict[str, Any]:
+        lo = max(0, k - trail_step * trail_points)
+        sl = slice(lo, k + 1, trail_step)
+        xs: list[Any] = []
+        ys: list[Any] = []
+        if k > lo:
+            ex, ny = traj.east_m[sl], traj.north_m[sl]
+            for j in range(n):
+                xs += [*_r(ex[:, j]), None]
+                ys += [*_r(ny[:, j]), None]
+        return {"x": xs, "y": ys}
+
+    k0 = int(frames_at[0]) if len(frames_at) else 0
+    labels = n <= LABEL_UAVS
+    i_trail = len(data)
+    data.append(
+        {
+            "type": "scatter",
+            "mode": "lines",
+            "name": "trails",
+            "showlegend": False,
+            "line": {"color": "rgba(38,50,56,0.5)", "width": 2},
+            "hoverinfo": "skip",
+            **(trail_trace(k0) if len(t) else {"x": [], "y": []}),
+        }
+    )
+    i_uavs = len(data)
+    first: dict[str, Any] = uav_trace(k0) if len(t) else {"x": [], "y": [], "marker": {"color": []}}
+    uavs: dict[str, Any] = {
+        "type": "scatter",
+        "mode": "markers+text" if labels else "markers",
+        "name": "UAVs",
+        "x": first["x"],
+        "y": first["y"],
+        "customdata": [str(u) for u in ids],
+        "marker": {
+            "size": 11 if labels else 7,
+            "color": first["marker"]["color"],
+            "colorscale": scale,
+            "cmin": 0,
+            "cmax": m,
+            "showscale": False,
+        },
+        "hovertemplate": "uav %{customdata}<br>%{y:.1f} N, %{x:.1f} E<extra></extra>",
+        "showlegend": False,
+    }
+    if labels:
+        uavs["texttemplate"] = "%{customdata}"
+        uavs["textposition"] = "top right"
+    data.append(uavs)
+    i_cursor = len(data)
+    t0 = float(t[k0]) if len(t) else 0.0
+    data.append(
+        {
+            "type": "scatter",
+            "mode": "lines",
+            "x": [t0, t0],
+            "y": [0, y_max],
+            "name": "now",
+            "showlegend": False,
+            "line": {"color": "#ff6f00", "width": 2},
+            "xaxis": "x2",
+            "yaxis": "y2",
+            "hoverinfo": "skip",
+        }
+    )
+    frames = []
+    steps = []
+    for k in frames_at:
+        k = int(k)
+        name = f"{t[k]:.1f}"
+        frames.append(
+            {
+                "name": name,
+                "traces": [i_trail, i_uavs, i_cursor],
+                "data": [
+                    trail_trace(k),
+                    uav_trace(k),
+                    {"x": [float(t[k]), float(t[k])], "y": [0, y_max]},
+                ],
+            }
+        )
+        steps.append(
+            {
+                "label": name,
+                "method": "animate",
+                "args": [
+                    [name],
+                    {
+                        "mode": "immediate",
+                        "frame": {"duration": 0, "redraw": False},
+                        "transition": {"duration": 0},
+                    },
+                ],
+            }
+        )
+    shapes = [
+        {
+            "type": "line",
+            "xref": "x2 domain",
+            "yref": "y2",
+            "x0": 0,
+            "x1": 1,
+            "y0": params.safety_distance_m,
+            "y1": params.safety_distance_m,
+            "line": {"color": "#d50000", "width": 1, "dash": "solid"},
+        }
+    ]
+    if metrics.get("flocks"):
+        shapes.append(
+            {
+                "type": "line",
+                "xref": "x2 domain",
+                "yref": "y2",
+                "x0": 0,
+                "x1": 1,
+                "y0": params.min_flock_distance_m,
+                "y1": params.min_flock_distance_m,
+                "line": {"color": "#8e24aa", "width": 1, "dash": "dashdot"},
+            }
+        )
+    title = f"{metrics.get('scenario', '')}"
+    if metrics.get("seed") is not None:
+        title += f" (seed {metrics['seed']})"
+    title += (
+        f" — {n} UAVs, {float(t[-1]) if len(t) else 0:.0f} s; min distance "
+        f"{_fmt(metrics.get('min_distance_m'))} m; safety violations "
+        f"{metrics.get('safety_violations', 0)}"
+    )
+    layout = {
+        "title": {"text": html.escape(title), "font": {"size": 14}},
+        "height": 860,
+        "margin": {"l": 60, "r": 150, "t": 50, "b": 40},
+        "xaxis": {"title": {"text": "East [m]"}, "domain": [0, 1], "anchor": "y"},
+        "yaxis": {
+            "title": {"text": "North [m]"},
+            "domain": [0.4, 1.0],
+            "scaleanchor": "x",
+            "scaleratio": 1,
+            "anchor": "x",
+        },
+        "xaxis2": {
+            "title": {"text": "Time [s]"},
+            "domain": [0, 1],
+            "anchor": "y2",
+            "range": [float(t[0]) if len(t) else 0, float(t[-1]) if len(t) else 1],
+        },
+        "yaxis2": {
+            "title": {"text": "closest distance [m]"},
+            "domain": [0.0, 0.24],
+            "anchor": "x2",
+            "range": [0, y_max],
+        },
+        "shapes": shapes,
+        "legend": {"x": 1.02, "y": 1.0, "xanchor": "left"},
+        "hovermode": "closest",
+        "updatemenus": [
+            {
+                "type": "buttons",
+                "direction": "left",
+                "x": 0,
+                "y": 0.36,
+                "xanchor": "left",
+                "yanchor": "top",
+                "pad": {"t": 0, "r": 10},
+                "buttons": [
+                    {
+                        "label": "▶ play",
+                        "method": "animate",
+                        "args": [
+                            None,
+                            {
+                                "frame": {"duration": FRAME_MS, "redraw": False},
+                                "transition": {"duration": 0},
+                                "fromcurrent": True,
+                                "mode": "immediate",
+                            },
+                        ],
+                    },
+                    {
+                        "label": "❚❚ pause",
+                        "method": "animate",
+                        "args": [
+                            [None],
+                            {
+                                "frame": {"duration": 0, "redraw": False},
+                                "transition": {"duration": 0},
+                                "mode": "immediate",
+                            },
+                        ],
+                    },
+                ],
+            }
+        ],
+        "sliders": [
+            {
+                "active": 0,
+                "x": 0.2,
+                "len": 0.8,
+                "y": 0.36,
+                "yanchor": "top",
+                "pad": {"t": 0},
+                "currentvalue": {"prefix": "t = ", "suffix": " s"},
+                "transition": {"duration": 0},
+                "steps": steps,
+            }
+        ],
+    }
+    return {"data": data, "layout": layout, "frames": frames}
+
+
+def _fmt(x: Any) -> str:
+    return "n/a" if not isinstance(x, int | float) else f"{x:.2f}"
+
+
+def replay_html(
+    traj: Trajectory,
+    metrics: Mapping[str, Any],
+    params: BehaviourParams,
+    goals: Mapping[int, Sequence[Sequence[float]]] | None = None,
+    *,
+    max_frames: int = MAX_FRAMES,
+) -> str:
+    """The whole page, plotly.js included."""
+    from plotly.offline import get_plotlyjs
+
+    fig = figure(traj, metrics, params, goals, max_frames=max_frames)
+    # "</" inside a <script> would end it; JSON never needs it unescaped.
+    doc = json.dumps(fig, separators=(",", ":"), allow_nan=False).replace("</", "<\\/")
+    title = html.escape(str(metrics.get("scenario", "replay")))
+    return (
+        '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
+        f"<title>{title} — swarm-agent replay</title>"
+        "<style>body{font-family:system-ui,sans-serif;margin:0 8px}</style></head><body>\n"
+        f"<script>{get_plotlyjs()}</script>\n"
+        '<div id="replay" style="width:100%;max-width:1100px;margin:auto"></div>\n'
+        "<script>\n"
+        f"const FIG = {doc};\n"
+        "window.replayReady = Plotly.newPlot('replay', FIG.data, FIG.layout,"
+        " {responsive: true, displaylogo: false})"
+        ".then(gd => Plotly.addFrames(gd, FIG.frames))"
+        ".then(() => { window.replayLoaded = true; });\n"
+        "</script>\n</body></html>\n"
+    )
