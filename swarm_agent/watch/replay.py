@@ -312,6 +312,7 @@ def figure(
         "type": "scatter",
         "mode": "markers+text" if labels else "markers",
         "name": "UAVs",
+        "uid": "uavs",
         "x": first["x"],
         "y": first["y"],
         "customdata": [str(u) for u in ids],
@@ -512,7 +513,7 @@ def replay_html(
     title = html.escape(str(metrics.get("scenario", "replay")))
     return (
         '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
-        f"<title>{title} — swarm-agent replay</title>"
+        f"<title>{title} — swarm-agent replay</title><link rel=\"icon\" href=\"data:,\">"
         "<style>body{font-family:system-ui,sans-serif;margin:0 8px}</style></head><body>\n"
         f"<script>{get_plotlyjs()}</script>\n"
         '<div id="replay" style="width:100%;max-width:1100px;margin:auto"></div>\n'

@@ -106,7 +106,8 @@ class Browser:
             text=True,
         )
         url = self._devtools_url()
-        self.ws: ClientConnection = connect(url, max_size=None, open_timeout=20)
+        self._connect = connect(url, max_size=None, open_timeout=20)
+        self.ws: ClientConnection = self._connect.__enter__()
         self._id = 0
         self.pages: dict[str, Page] = {}
 
@@ -193,7 +194,7 @@ class Browser:
     def close(self) -> None:
         try:
             if getattr(self, "ws", None) is not None:
-                self.ws.close()
+                self._connect.__exit__(None, None, None)
         finally:
             if self.proc.poll() is None:
                 self.proc.terminate()
