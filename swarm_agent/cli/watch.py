@@ -74,6 +74,8 @@ def build_view(args: argparse.Namespace) -> SwarmView:
     origin: Origin | None = None
     source = "given"
     safety, min_flock, period = 5.0, 2.0, 1.0
+    if args.origin is not None and args.profile is not None:
+        raise UsageError("give --origin or --profile, not both")
     if args.profile is not None:
         from swarm_agent.config.profile import load_profile
 
@@ -84,8 +86,6 @@ def build_view(args: argparse.Namespace) -> SwarmView:
         b = prof.behaviour_params()
         safety, min_flock, period = b.safety_distance_m, b.min_flock_distance_m, b.comm_period_s
     if args.origin is not None:
-        if args.profile is not None:
-            raise UsageError("give --origin or --profile, not both")
         origin = Origin(*_origin(args.origin))
         source = "--origin"
     for name, value in (

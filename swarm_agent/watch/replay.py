@@ -513,7 +513,7 @@ def replay_html(
     title = html.escape(str(metrics.get("scenario", "replay")))
     return (
         '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
-        f"<title>{title} — swarm-agent replay</title><link rel=\"icon\" href=\"data:,\">"
+        f'<title>{title} — swarm-agent replay</title><link rel="icon" href="data:,">'
         "<style>body{font-family:system-ui,sans-serif;margin:0 8px}</style></head><body>\n"
         f"<script>{get_plotlyjs()}</script>\n"
         '<div id="replay" style="width:100%;max-width:1100px;margin:auto"></div>\n'
