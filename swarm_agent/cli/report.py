@@ -50,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
     if out.is_file():
         return _watched(out, args)
     if not out.is_dir():
-        raise UsageError(f"{out}: no such file or directory")
+        raise UsageError(f"{out}: not a directory")
     if not (out / "runs.csv").exists():
         from swarm_agent.sim.flight_report import find_logs, is_flight_folder
         from swarm_agent.watch.report import find_watch_logs
@@ -90,7 +90,9 @@ def _watched(log: Path, args: argparse.Namespace, default_out: Path | None = Non
     from swarm_agent.watch.report import is_watch_log, write_watch_report
 
     if not is_watch_log(log):
-        raise UsageError(f"{log}: not a base watch log (its first record is no watch_start)")
+        raise UsageError(
+            f"{log}: not a directory, and not a base watch log (no watch_start record first)"
+        )
     out = args.out if args.out is not None else (default_out or log.parent)
     try:
         rep = write_watch_report(

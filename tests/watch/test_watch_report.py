@@ -90,4 +90,4 @@ def test_report_finds_a_lone_watch_log_in_a_folder_and_refuses_other_files(
     other = tmp_path / "other.jsonl"
     other.write_text('{"event": "agent_start"}\n')
     assert main(["report", str(other)]) == 2
-    assert "not a base watch log" in capsys.readouterr().err
+    assert "not a directory, and not a base watch log" in capsys.readouterr().err
