@@ -21,12 +21,15 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from swarm_agent.cli.distances import distance_table_text
-    from swarm_agent.sim.runner import run_scenario_file
+    from swarm_agent.config.scenario import load_scenario
+    from swarm_agent.sim.runner import run_scenario
 
     print(distance_table_text())
     print()
     t0 = time.perf_counter()
-    metrics = run_scenario_file(args.scenario, seed=args.seed, out_dir=args.out, figures=True)
+    metrics = run_scenario(
+        load_scenario(args.scenario), args.seed, args.out, figures=True, replay=True
+    )
     wall = time.perf_counter() - t0
     out = args.out.resolve()
     print(f"Simulated {metrics['scenario']} (seed {metrics['seed']}) in {wall:.1f} s wall time")
@@ -41,4 +44,5 @@ def run(args: argparse.Namespace) -> int:
     print(f"Trajectory: {out / 'trajectory.csv'}")
     for png in sorted(out.glob("*.png")):
         print(f"Figure:     {png}")
+    print(f"Replay:     {out / 'replay.html'} (animated; opens offline in a browser)")
     return 0
