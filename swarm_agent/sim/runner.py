@@ -139,7 +139,7 @@ async def simulate(
     def on_sample(s: WorldSample) -> None:
         pos, vel = s.position_ned[:n], s.velocity_ned[:n]
         recorder.record(
-            s.time_s,
+            world.model_time(s.time_s),  # from 0 in real time too (--realtime)
             north_m=pos[:, 0],
             east_m=pos[:, 1],
             down_m=pos[:, 2],

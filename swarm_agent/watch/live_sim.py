@@ -6,6 +6,7 @@ and ``swarm_agent.radios``."""
 from __future__ import annotations
 
 import socket
+import sys
 from collections.abc import Callable, Coroutine
 from typing import Any
 
@@ -48,8 +49,12 @@ def web_observer(address: str, scenario: Scenario) -> Observer:
             origin_source=f"scenario {scenario.name}",
         )
         page = LivePage(lambda: view.snapshot(wall(), trails=True).to_json())
-        async with page.serving(host, port) as server:
-            print(f"live page: {bound_url(server)}", flush=True)
-            await listen(radio, keyring, view, wall=wall)
+        try:
+            async with page.serving(host, port) as server:
+                print(f"live page: {bound_url(server)}", flush=True)
+                await listen(radio, keyring, view, wall=wall)
+        except (OSError, ValueError) as exc:
+            # The page is a spectator: the flight goes on without it.
+            print(f"live page stopped: {exc}", file=sys.stderr, flush=True)
 
     return observe

@@ -521,7 +521,16 @@ def replay_html(
         f"const FIG = {doc};\n"
         "window.replayReady = Plotly.newPlot('replay', FIG.data, FIG.layout,"
         " {responsive: true, displaylogo: false})"
-        ".then(gd => Plotly.addFrames(gd, FIG.frames))"
-        ".then(() => { window.replayLoaded = true; });\n"
+        ".then(gd => Plotly.addFrames(gd, FIG.frames)).then(() => {\n"
+        # replay.html#t=12.5 opens at that instant (the nearest frame).
+        "  const m = /t=([0-9.]+)/.exec(location.hash);\n"
+        "  if (m && FIG.frames.length) {\n"
+        "    const t = Number(m[1]);\n"
+        "    const f = FIG.frames.reduce((a, b) =>"
+        " Math.abs(b.name - t) < Math.abs(a.name - t) ? b : a);\n"
+        "    return Plotly.animate('replay', [f.name], {mode: 'immediate',"
+        " frame: {duration: 0, redraw: false}, transition: {duration: 0}});\n"
+        "  }\n"
+        "}).then(() => { window.replayLoaded = true; });\n"
         "</script>\n</body></html>\n"
     )

@@ -114,6 +114,13 @@ def test_replay_of_a_4_uav_run_loads_and_shows_the_4_uavs(tmp_path: Path, browse
     page.screenshot(SHOTS / "replay.png")
     browser.drain()
     assert page.errors == [], page.errors
+    # replay.html#t=… opens at that instant.
+    linked = browser.open(f"{replay.as_uri()}#t={traj.t_s[mid]:.1f}")
+    linked.wait_for("window.replayLoaded === true", timeout=60)
+    ys = linked.evaluate("document.getElementById('replay').data.find(t => t.name === 'UAVs').y")
+    assert ys == pytest.approx([round(float(x), 2) for x in traj.north_m[mid]], abs=0.01)
+    browser.drain()
+    assert linked.errors == [], linked.errors
     print(f"replay.html {replay.stat().st_size / 1e6:.1f} MB opened in {load_s:.1f} s")
 
 
