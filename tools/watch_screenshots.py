@@ -93,12 +93,12 @@ def main() -> int:
             await asyncio.to_thread(
                 shoot, chromium, url, args.out / "watch_live.png", 1400, 620, 1000
             )
-            console = Console(record=True, width=118, file=io.StringIO())
+            console = Console(record=True, width=112, file=io.StringIO())
             console.print(render(view.snapshot(wall())))
             svg = tmp / "terminal.svg"
             console.save_svg(str(svg), title="swarm-agent base watch")
             await asyncio.to_thread(
-                shoot, chromium, svg.as_uri(), args.out / "watch_terminal.png", 1000, 300, 200
+                shoot, chromium, svg.as_uri(), args.out / "watch_terminal.png", 1000, 315, 200
             )
             await task
 

@@ -182,7 +182,7 @@ async def _watch(
                 while not stop.is_set() and not listener.done():
                     if deadline is not None and loop.time() >= deadline:
                         break
-                    live.update(render(view.snapshot(time.time())))
+                    live.update(render(view.snapshot(time.time()), height=console.height))
                     with contextlib.suppress(TimeoutError):
                         await asyncio.wait_for(stop.wait(), 1.0 / REFRESH_HZ)
                 live.update(render(view.snapshot(time.time())))

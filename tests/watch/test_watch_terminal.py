@@ -101,9 +101,10 @@ class Tmux:
 
 
 def row(screen: str, uav: int) -> str | None:
+    """The screen line of ``uav``: its id, its flock, its state, …"""
     for line in screen.splitlines():
-        cells = [c.strip() for c in line.strip("│ ").split("│")]
-        if len(cells) > 3 and cells[0] == str(uav):
+        cells = line.split()
+        if len(cells) > 3 and cells[0] == str(uav) and cells[2].isupper():
             return line
     return None
 
