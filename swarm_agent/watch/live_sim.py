@@ -1,24 +1,22 @@
 """``swarm-agent sim --realtime --web HOST:PORT``: the live page of a simulated flight,
 fed by what the simulated base station's radio hears (as ``base watch`` would at the
-origin). May import ``swarm_agent.watch``, ``swarm_agent.config``, ``swarm_agent.core``
-and ``swarm_agent.radios``."""
+origin). May import ``swarm_agent.watch``, ``swarm_agent.config``, ``swarm_agent.core``,
+``swarm_agent.radios`` and ``swarm_agent.sim.runner``."""
 
 from __future__ import annotations
 
 import socket
 import sys
-from collections.abc import Callable, Coroutine
-from typing import Any
+from collections.abc import Callable
 
 from swarm_agent.config.scenario import Scenario
 from swarm_agent.core import messages as msg
 from swarm_agent.core.geo import Origin
 from swarm_agent.radios.base import Radio
+from swarm_agent.sim.runner import Observer
 from swarm_agent.watch.listen import listen
 from swarm_agent.watch.view import SwarmView
 from swarm_agent.watch.web import LivePage, bound_url, parse_host_port
-
-Observer = Callable[[Radio, msg.Keyring, Callable[[], float], Origin], Coroutine[Any, Any, None]]
 
 
 def _check_bind(host: str, port: int) -> None:

@@ -7,11 +7,13 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import socket
 import subprocess
 import sys
 import time
+import urllib.request
 import uuid
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -157,6 +159,8 @@ def test_watch_screen_lists_every_uav_updates_and_quits_on_ctrl_c(
             "uav1.toml",
             "--log",
             "watch.jsonl",
+            "--web",
+            "127.0.0.1:0",
         ]
     )
     tmux = Tmux(cwd, f"{cmd}; echo WATCH-EXIT=$?; sleep 60")
@@ -167,6 +171,13 @@ def test_watch_screen_lists_every_uav_updates_and_quits_on_ctrl_c(
             "both UAVs hovering (AT_START)",
         )
         assert "origin 50.685000, 10.938000" in s and "2 UAV(s)" in s
+        # --web: the same view as JSON (the page's websocket pushes the same document).
+        url = re.search(r"live page: (http://\S+)", s)
+        assert url, s
+        with urllib.request.urlopen(url.group(1) + "state.json", timeout=10) as resp:
+            state = json.loads(resp.read())
+        assert [r["id"] for r in state["rows"]] == [1, 2]
+        assert all(r["state"] == "AT_START" for r in state["rows"])
         # Refresh: the screen (message ages, clock) changes at least twice a second.
         screens = []
         t0 = time.monotonic()
