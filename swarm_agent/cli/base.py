@@ -1,7 +1,7 @@
-"""``swarm-agent base start|stop|land --radio URL --key FILE [--expect 1,2,3]``: the base
-station. Sends the command until every expected UAV's broadcast state confirms it or
-``--timeout`` passes; exit 0 when all confirmed, 1 naming those that did not (or when
-no UAV was heard at all), 2 on bad arguments."""
+"""``swarm-agent base start|stop|land|watch --radio URL --key FILE [--expect 1,2,3]``: the
+base station. start/stop/land send the command until every expected UAV's broadcast state
+confirms it or ``--timeout`` passes (exit 0 when all confirmed, 1 naming those that did
+not, or when no UAV was heard at all, 2 on bad arguments); watch listens only."""
 
 from __future__ import annotations
 
@@ -19,33 +19,38 @@ if TYPE_CHECKING:
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    p = sub.add_parser("base", help="send START/STOP/LAND to the UAVs")
-    p.add_argument("command", choices=["start", "stop", "land"])
-    p.add_argument("--radio", required=True, help="radio URL, e.g. udp-broadcast://:47000")
-    p.add_argument("--key", type=Path, required=True, help="fleet key file")
-    p.add_argument("--target", type=int, default=0, help="UAV id (0: all, the default)")
-    p.add_argument(
-        "--expect",
-        default="",
-        help="UAV ids that must confirm, e.g. 1,2,3 or 1-4 (plus every UAV heard)",
-    )
-    p.add_argument("--repeat", type=int, default=3, help="send at least this many times")
-    p.add_argument(
-        "--interval", type=float, default=0.5, help="seconds between repeats (default 0.5)"
-    )
-    p.add_argument(
-        "--timeout",
-        type=float,
-        default=10.0,
-        help="give up after this many seconds without every confirmation (default 10)",
-    )
-    p.add_argument(
-        "--listen",
-        type=float,
-        default=2.5,
-        help="with no UAV expected: seconds to watch for answers after sending",
-    )
-    p.set_defaults(func=run)
+    base = sub.add_parser("base", help="send START/STOP/LAND to the UAVs, or watch them")
+    commands = base.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name in ("start", "stop", "land"):
+        p = commands.add_parser(name, help=f"broadcast {name.upper()} until confirmed")
+        p.add_argument("--radio", required=True, help="radio URL, e.g. udp-broadcast://:47000")
+        p.add_argument("--key", type=Path, required=True, help="fleet key file")
+        p.add_argument("--target", type=int, default=0, help="UAV id (0: all, the default)")
+        p.add_argument(
+            "--expect",
+            default="",
+            help="UAV ids that must confirm, e.g. 1,2,3 or 1-4 (plus every UAV heard)",
+        )
+        p.add_argument("--repeat", type=int, default=3, help="send at least this many times")
+        p.add_argument(
+            "--interval", type=float, default=0.5, help="seconds between repeats (default 0.5)"
+        )
+        p.add_argument(
+            "--timeout",
+            type=float,
+            default=10.0,
+            help="give up after this many seconds without every confirmation (default 10)",
+        )
+        p.add_argument(
+            "--listen",
+            type=float,
+            default=2.5,
+            help="with no UAV expected: seconds to watch for answers after sending",
+        )
+        p.set_defaults(func=run)
+    from swarm_agent.cli.watch import register_watch
+
+    register_watch(commands)
 
 
 def run(args: argparse.Namespace) -> int:
