@@ -21,6 +21,10 @@ class OwnState:
     """Own horizontal velocity, m/s."""
     flock: int = 0
     """Flock group; 0 flies alone."""
+    gps_hacc_m: float | None = None
+    """Own GPS horizontal accuracy (1σ) now; None: the behaviour key ``gps_hacc_m``."""
+    down_m: float | None = None
+    """Own height as NED down (negative up); None: unknown (gaps are then horizontal)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -66,6 +70,12 @@ class NeighbourEstimate:
     distance_m: float
     """‖d_j^e‖."""
     goal_ne: Vec2 | None = None
+    gps_hacc_m: float = 0.0
+    """The GPS accuracy (1σ) the neighbour reported."""
+    age_s: float = 0.0
+    """How old the neighbour's position is: ``now − position_time_s`` (≥ 0)."""
+    down_m: float | None = None
+    """The neighbour's NED down, as reported; None: unknown."""
 
 
 def estimate(
@@ -97,4 +107,7 @@ def estimate(
         offset_ne=d,
         distance_m=math.hypot(d[0], d[1]),
         goal_ne=n.goal_ne,
+        gps_hacc_m=n.gps_hacc_m,
+        age_s=dt_now if dt_now > 0.0 else 0.0,
+        down_m=n.down_m,
     )

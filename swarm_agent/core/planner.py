@@ -25,11 +25,13 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any, NamedTuple
 
 import numpy as np
 
-from swarm_agent.core.distances import flight_step_m
+from swarm_agent.core import crowd
+from swarm_agent.core.distances import braking_distance_m, flight_step_m
 from swarm_agent.core.neighbours import NeighbourEstimate, OwnState, Vec2
 from swarm_agent.core.params import BehaviourParams
 from swarm_agent.core.vec import EPS, ZERO, cos_sim, rot_right, unit
@@ -155,6 +157,15 @@ class Decision:
     """The direction pointed backwards and was reflected (4.30–4.32)."""
     slid: bool = False
     """A flock member ahead blocked the step and the UAV slid past it (SLIDE_STEP_SHARE)."""
+    speed_rule: str = ""
+    """Why the speed or step was cut by the crowd guard (:mod:`swarm_agent.core.crowd`):
+    "" not cut, "slow" (a share of a gap limits it), "stop" (no way free: braking to wait)."""
+    speed_limited_by: int | None = None
+    """The neighbour whose gap cut the speed or the step."""
+    extra_turn_deg: float = 0.0
+    """Right turn added by the guard beyond the seed's rules (the chosen way was blocked)."""
+    free_m: float = math.inf
+    """Free distance along the direction (the guard's; inf when nothing is ahead)."""
 
     def to_log_dict(self) -> dict[str, Any]:
         """A JSON-friendly dict: vectors as [north, east] lists, risky as a list of dicts."""
@@ -180,6 +191,10 @@ class Decision:
             "in_street": self.in_street,
             "reflected": self.reflected,
             "slid": self.slid,
+            "speed_rule": self.speed_rule,
+            "speed_limited_by": self.speed_limited_by,
+            "extra_turn_deg": self.extra_turn_deg,
+            "free_m": self.free_m if math.isfinite(self.free_m) else None,
         }
 
 
@@ -241,12 +256,15 @@ def decide(
     radius = params.safety_distance_m + params.reaction_distance_m
     members: list[NeighbourEstimate] = []
     candidates: list[NeighbourEstimate] = []
+    others: list[NeighbourEstimate] = []
     own_flock = own.flock
     for nb in neighbours:
         if flocking and nb.flock == own_flock:
             members.append(nb)
-        elif nb.distance_m < radius:
-            candidates.append(nb)
+        else:
+            others.append(nb)
+            if nb.distance_m < radius:
+                candidates.append(nb)
 
     if vectorise is None:
         threshold = VECTORISE_THRESHOLD
@@ -353,6 +371,28 @@ def decide(
             if member_step < step:
                 step = member_step
 
+    # --- The crowd guard: slow down, turn further right, or stop (beyond the seed) ------
+    speed_rule = ""
+    limited_by: int | None = None
+    extra_turn = 0.0
+    free = math.inf
+    if others:
+        hacc = own.gps_hacc_m if own.gps_hacc_m is not None else params.gps_hacc_m
+        gs = crowd.gaps(own.position_ne, own.down_m, hacc, others, params, _reach_m(params))
+        if gs:
+            g = crowd.guard(direction, speed, step, gs, params, own.velocity_ne)
+            free = g.free_m
+            if g.speed_mps < speed or g.step_m < step or g.extra_turn_deg:
+                limited_by = g.limited_by
+                extra_turn = g.extra_turn_deg
+                direction = g.direction
+                step = g.step_m
+                speed_rule = "slow"
+                speed = g.speed_mps
+                if speed < crowd.MIN_SETPOINT_SPEED_MPS:
+                    speed = crowd.MIN_SETPOINT_SPEED_MPS
+                    speed_rule = "stop"
+
     if goal_distance < EPS:
         waypoint: Vec2 = (gx, gy)
     elif step >= goal_distance and direction == f_goal:
@@ -389,7 +429,24 @@ def decide(
         in_street=in_street,
         reflected=reflected,
         slid=slid,
+        speed_rule=speed_rule,
+        speed_limited_by=limited_by,
+        extra_turn_deg=extra_turn,
+        free_m=free,
     )
+
+
+def _reach_m(params: BehaviourParams) -> float:
+    """How far ahead a gap can bind: the flight step, or stopping from max speed."""
+    return _reach(
+        params.max_speed_mps, params.max_accel_mps2, params.jerk_mps3, params.planner_period_s
+    )
+
+
+@lru_cache(maxsize=64)
+def _reach(vmax: float, accel: float, jerk: float, period_s: float) -> float:
+    stop = braking_distance_m(vmax, accel, jerk) + vmax * crowd.LATENCY_S
+    return max(stop, braking_distance_m(vmax, accel, jerk) + vmax * period_s)
 
 
 def _scaled_unit(v: Vec2, k: float) -> Vec2:

@@ -548,6 +548,8 @@ class Agent:
             position_ne=(t.position_ned[0], t.position_ned[1]),
             velocity_ne=(t.velocity_ned[0], t.velocity_ned[1]),
             flock=self.cfg.flock,
+            gps_hacc_m=t.gps_hacc_m,
+            down_m=t.position_ned[2],
         )
         estimates = self.table.estimates(own, now, self.params.comm_period_s)
         d = decide(own, self.mission.current_goal, estimates, self.params, now)

@@ -1,0 +1,248 @@
+"""Speed adaptation and the last-resort braking rule (beyond the seed, SPEC §5.9).
+
+The seed's avoidance only turns. In traffic that is not enough, so after the SPEC §3/§5
+direction is chosen this guard bounds how far and how fast the UAV may fly along it:
+for every other UAV near enough to matter, the free gap (distance minus the safety
+distance, the GPS 2σ of both, and how far the neighbour may have strayed from its
+dead-reckoned track since its last message) is shared between the two UAVs, and the
+UAV flies no faster than lets it stop inside its share (its braking distance under the
+SPEC §8 limits plus what it covers during the control latency). When the direction the
+seed's rules chose is blocked this way, the UAV first turns further right — the sense
+of the roundabout, so that every UAV yields the same way and a crowd keeps circulating
+instead of freezing — and only then slows, down to a stop where it waits for the way
+to clear. Pure: no clock, no I/O.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from functools import lru_cache
+from typing import NamedTuple
+
+from swarm_agent.core.distances import braking_distance_m
+from swarm_agent.core.neighbours import NeighbourEstimate, Vec2
+from swarm_agent.core.params import BehaviourParams
+from swarm_agent.core.vec import EPS, rot_right
+
+__all__ = [
+    "ACCEPT_SPEED_SHARE",
+    "LATENCY_S",
+    "MIN_SETPOINT_SPEED_MPS",
+    "TURN_STEP_DEG",
+    "Gap",
+    "Guard",
+    "free_distance",
+    "gaps",
+    "guard",
+    "overrun",
+    "stop_speed",
+]
+
+#: Time from the instant a position is measured to the vehicle acting on a new
+#: setpoint: GPS update (≈0.3 s, SPEC §8), one planner period and the setpoint stream.
+LATENCY_S = 0.5
+#: Extra right turns tried, in steps of this many degrees, when the chosen direction
+#: does not allow ACCEPT_SPEED_SHARE of max speed.
+TURN_STEP_DEG = 15.0
+#: Up to this much extra right turn (degrees): half a turn, so flying away is allowed.
+MAX_EXTRA_TURN_DEG = 180.0
+#: A direction that allows at least this share of max speed is taken as it is.
+ACCEPT_SPEED_SHARE = 0.5
+#: The speed limit sent when the guard stops the UAV (autopilots refuse 0).
+MIN_SETPOINT_SPEED_MPS = 0.1
+#: Share of a free gap this UAV may use; the neighbour, running the same rule, uses the
+#: rest (reciprocal: both slow, neither waits for the other).
+GAP_SHARE = 0.5
+
+
+class Gap(NamedTuple):
+    """One neighbour as the guard sees it."""
+
+    id: int
+    ux: float
+    """Unit vector from me to the neighbour, north."""
+    uy: float
+    """Unit vector from me to the neighbour, east."""
+    allowed_m: float
+    """How far I may close on it along (ux, uy) and still be able to stop in time."""
+    distance_m: float
+    """Distance now (3-D when both heights are known)."""
+    margin_m: float
+    """Safety distance + GPS 2σ of both + dead-reckoning uncertainty."""
+
+
+class Guard(NamedTuple):
+    """What the guard made of a direction."""
+
+    direction: Vec2
+    speed_mps: float
+    step_m: float
+    limited_by: int | None
+    """The neighbour whose gap set the speed or step; None when nothing did."""
+    extra_turn_deg: float
+    """How much further right than the seed's rules the UAV turned."""
+    free_m: float
+    """Free distance along the direction (inf when nothing is ahead)."""
+
+
+def gaps(
+    own_position: Vec2,
+    own_down: float | None,
+    own_hacc: float,
+    neighbours: Iterable[NeighbourEstimate],
+    params: BehaviourParams,
+    reach_m: float,
+) -> list[Gap]:
+    """The gaps to ``neighbours`` that could bind within ``reach_m`` of flight."""
+    px, py = own_position
+    ds = params.safety_distance_m
+    accel = params.max_accel_mps2
+    vmax = params.max_speed_mps
+    out: list[Gap] = []
+    for nb in neighbours:
+        qx, qy = nb.position_ne
+        dx = qx - px
+        dy = qy - py
+        h = math.hypot(dx, dy)
+        # Quick reject: even with no margin beyond the safety distance this one is far.
+        if GAP_SHARE * (h - ds) > reach_m:
+            continue
+        wx, wy = nb.velocity_ne
+        age = nb.age_s
+        stray = 0.5 * accel * age * age
+        cap = (vmax + math.hypot(wx, wy)) * age
+        if stray > cap:
+            stray = cap
+        margin = ds + 2.0 * math.hypot(own_hacc, nb.gps_hacc_m) + stray
+        if own_down is not None and nb.down_m is not None:
+            dz = nb.down_m - own_down
+            d = math.sqrt(h * h + dz * dz)
+        else:
+            d = h
+        if h < EPS:
+            # Right above or below me: no horizontal direction closes on it.
+            continue
+        ux = dx / h
+        uy = dy / h
+        allowed = GAP_SHARE * (d - margin)
+        away = wx * ux + wy * uy  # its speed away from me
+        if away > 0.0:
+            # It needs at least its braking distance to stop (or to turn back).
+            allowed += braking_distance_m(away, accel, params.jerk_mps3)
+        if allowed > reach_m:
+            continue
+        out.append(Gap(nb.id, ux, uy, allowed, d, margin))
+    return out
+
+
+def free_distance(gs: Iterable[Gap], direction: Vec2) -> tuple[float, int | None]:
+    """How far along ``direction`` before some gap is used up, and whose."""
+    nx, ny = direction
+    best = math.inf
+    who: int | None = None
+    for g in gs:
+        c = nx * g.ux + ny * g.uy
+        if c <= 1e-6:
+            continue  # not closing on it
+        s = g.allowed_m / c if g.allowed_m > 0.0 else 0.0
+        if s < best:
+            best = s
+            who = g.id
+    return best, who
+
+
+@lru_cache(maxsize=64)
+def _stop_terms(accel: float, jerk: float, latency: float) -> tuple[float, float, float, float]:
+    t1 = accel / jerk
+    c = accel * accel / (2.0 * jerk)  # the speed below which the jerk ramp alone stops
+    d_c = braking_distance_m(c, accel, jerk) + c * latency
+    k = 2.0 / 3.0 * math.sqrt(2.0 / jerk)  # low speeds: braking = k·v^1.5
+    return t1, c, d_c, k
+
+
+def stop_speed(distance_m: float, params: BehaviourParams, latency_s: float = LATENCY_S) -> float:
+    """The highest speed from which the UAV stops within ``distance_m``: the inverse of
+    ``braking_distance_m(v) + v·latency`` (SPEC §4's jerk-limited braking)."""
+    if distance_m <= 0.0:
+        return 0.0
+    if math.isinf(distance_m):
+        return math.inf
+    a = params.max_accel_mps2
+    j = params.jerk_mps3
+    t1, c, d_c, k = _stop_terms(a, j, latency_s)
+    if distance_m >= d_c:
+        # (v − c)²/(2a) + v·t1 − j·t1³/6 + v·τ = D, a quadratic in v.
+        qa = 1.0 / (2.0 * a)
+        qb = t1 - c / a + latency_s
+        qc = c * c / (2.0 * a) - j * t1**3 / 6.0 - distance_m
+        return (-qb + math.sqrt(qb * qb - 4.0 * qa * qc)) / (2.0 * qa)
+    # k·v^1.5 + τ·v = D: Newton in y = sqrt(v) on k·y³ + τ·y² − D, from above.
+    y = math.sqrt(c)
+    for _ in range(30):
+        f = k * y * y * y + latency_s * y * y - distance_m
+        df = 3.0 * k * y * y + 2.0 * latency_s * y
+        if df <= 0.0:
+            break
+        step = f / df
+        y -= step
+        if abs(step) < 1e-9:
+            break
+    return max(y * y, 0.0)
+
+
+def overrun(gs: Iterable[Gap], velocity: Vec2, params: BehaviourParams) -> Gap | None:
+    """The gap this UAV's own velocity already closes too fast to stop inside, if any
+    (the worst one): then only braking helps."""
+    vx, vy = velocity
+    worst: Gap | None = None
+    worst_excess = 0.0
+    for g in gs:
+        s = vx * g.ux + vy * g.uy
+        if s <= 0.0:
+            continue
+        excess = s - stop_speed(g.allowed_m, params)
+        if excess > worst_excess:
+            worst = g
+            worst_excess = excess
+    return worst
+
+
+def guard(
+    direction: Vec2,
+    speed_mps: float,
+    step_m: float,
+    gs: list[Gap],
+    params: BehaviourParams,
+    velocity: Vec2 = (0.0, 0.0),
+) -> Guard:
+    """Bound ``direction``'s speed and step by the gaps; turn further right if blocked.
+
+    When the UAV's own ``velocity`` already closes on a gap faster than it could stop
+    inside its share, the answer is to brake: step 0 (hold where it is), least speed.
+    """
+    if not gs or (direction[0] == 0.0 and direction[1] == 0.0):
+        return Guard(direction, speed_mps, step_m, None, 0.0, math.inf)
+    hit = overrun(gs, velocity, params)
+    if hit is not None:
+        return Guard(direction, 0.0, 0.0, hit.id, 0.0, 0.0)
+    vmax = params.max_speed_mps
+    accept = ACCEPT_SPEED_SHARE * vmax
+    if accept > speed_mps:
+        accept = speed_mps
+    free0, who0 = free_distance(gs, direction)
+    v0 = min(speed_mps, stop_speed(free0, params))
+    best = Guard(direction, v0, min(step_m, free0), who0, 0.0, free0)
+    if v0 >= accept:
+        return best
+    n_steps = int(MAX_EXTRA_TURN_DEG // TURN_STEP_DEG)
+    for k in range(1, n_steps + 1):
+        turn = k * TURN_STEP_DEG
+        d = rot_right(direction, math.radians(turn))
+        free, who = free_distance(gs, d)
+        v = min(speed_mps, stop_speed(free, params))
+        if v >= accept:
+            return Guard(d, v, min(step_m, free), who, turn, free)
+        if v > best.speed_mps + 1e-9:
+            best = Guard(d, v, min(step_m, free), who, turn, free)
+    return best
