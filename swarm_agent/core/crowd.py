@@ -54,6 +54,8 @@ MIN_SETPOINT_SPEED_MPS = 0.1
 #: Share of a free gap this UAV may use; the neighbour, running the same rule, uses the
 #: rest (reciprocal: both slow, neither waits for the other).
 GAP_SHARE = 0.5
+#: The share of the UAV with the right of way when two goals conflict (see ``gaps``).
+PRIORITY_SHARE = 0.85
 
 
 class Gap(NamedTuple):
@@ -93,8 +95,16 @@ def gaps(
     neighbours: Iterable[NeighbourEstimate],
     params: BehaviourParams,
     reach_m: float,
+    own_id: int = 0,
+    own_goal: Vec2 | None = None,
 ) -> list[Gap]:
-    """The gaps to ``neighbours`` that could bind within ``reach_m`` of flight."""
+    """The gaps to ``neighbours`` that could bind within ``reach_m`` of flight.
+
+    Two UAVs whose goals are too close for both to hover there at once (closer than the
+    gap's margin plus the goal tolerance) do not share their gap equally: the lower id
+    has the right of way (:data:`PRIORITY_SHARE`), an order both derive from the same
+    broadcast goals and ids, so that one of them gets to its goal and lands first.
+    """
     px, py = own_position
     ds = params.safety_distance_m
     accel = params.max_accel_mps2
@@ -125,7 +135,16 @@ def gaps(
             continue
         ux = dx / h
         uy = dy / h
-        allowed = GAP_SHARE * (d - margin)
+        share = GAP_SHARE
+        if own_goal is not None and nb.goal_ne is not None:
+            if math.dist(own_goal, nb.goal_ne) < margin + params.goal_tolerance_m:
+                share = PRIORITY_SHARE if own_id < nb.id else 1.0 - PRIORITY_SHARE
+                if own_id > nb.id and nb.mission_state not in _DOWN:
+                    # Keep clear of its goal until it has landed there.
+                    keep = _keep_out(nb, own_position, own_down, margin, reach_m)
+                    if keep is not None:
+                        out.append(keep)
+        allowed = share * (d - margin)
         away = wx * ux + wy * uy  # its speed away from me
         if away > 0.0:
             # It needs at least its braking distance to stop (or to turn back).
@@ -134,6 +153,32 @@ def gaps(
             continue
         out.append(Gap(nb.id, ux, uy, allowed, d, margin))
     return out
+
+
+#: Mission states in which a UAV no longer claims its goal (LANDING is still airborne
+#: there, but its height is in the gap), by value: LANDING, DONE.
+_DOWN = frozenset({5, 6})
+
+
+def _keep_out(
+    nb: NeighbourEstimate, own_position: Vec2, own_down: float | None, margin: float, reach: float
+) -> Gap | None:
+    """A standing gap around ``nb``'s goal, at its height, for a UAV that must wait."""
+    assert nb.goal_ne is not None
+    dx = nb.goal_ne[0] - own_position[0]
+    dy = nb.goal_ne[1] - own_position[1]
+    h = math.hypot(dx, dy)
+    if h < EPS:
+        return None
+    if own_down is not None and nb.down_m is not None:
+        dz = nb.down_m - own_down
+        d = math.sqrt(h * h + dz * dz)
+    else:
+        d = h
+    allowed = d - margin  # the goal does not move: the whole gap is mine
+    if allowed > reach:
+        return None
+    return Gap(-nb.id, dx / h, dy / h, allowed, d, margin)
 
 
 def free_distance(gs: Iterable[Gap], direction: Vec2) -> tuple[float, int | None]:

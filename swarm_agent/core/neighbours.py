@@ -76,6 +76,8 @@ class NeighbourEstimate:
     """How old the neighbour's position is: ``now − position_time_s`` (≥ 0)."""
     down_m: float | None = None
     """The neighbour's NED down, as reported; None: unknown."""
+    mission_state: int = 0
+    """Its mission state as broadcast (``MissionState`` value; 0: unknown or IDLE)."""
 
 
 def estimate(
@@ -110,4 +112,5 @@ def estimate(
         gps_hacc_m=n.gps_hacc_m,
         age_s=dt_now if dt_now > 0.0 else 0.0,
         down_m=n.down_m,
+        mission_state=n.mission_state,
     )

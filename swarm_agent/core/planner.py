@@ -378,7 +378,9 @@ def decide(
     free = math.inf
     if others:
         hacc = own.gps_hacc_m if own.gps_hacc_m is not None else params.gps_hacc_m
-        gs = crowd.gaps(own.position_ne, own.down_m, hacc, others, params, _reach_m(params))
+        gs = crowd.gaps(
+            own.position_ne, own.down_m, hacc, others, params, _reach_m(params), own.id, goal_ne
+        )
         if gs:
             g = crowd.guard(direction, speed, step, gs, params, own.velocity_ne)
             free = g.free_m
