@@ -27,7 +27,9 @@ def make_scene(
     rng: random.Random, count: int
 ) -> tuple[OwnState, tuple[float, float], list[NeighbourEstimate]]:
     """A random scene around the origin with ``count`` neighbours."""
-    own = OwnState(id=0, position_ne=(0.0, 0.0), velocity_ne=(2.0, 0.0), flock=1)
+    own = OwnState(
+        id=0, position_ne=(0.0, 0.0), velocity_ne=(2.0, 0.0), flock=1, gps_hacc_m=1.0
+    )
     neighbours = []
     for i in range(count):
         member = i % 5 == 0
@@ -51,6 +53,8 @@ def make_scene(
                 offset_ne=off,
                 distance_m=math.hypot(*off),
                 goal_ne=(100.0, 0.0) if member else None,
+                gps_hacc_m=1.0,
+                age_s=rng.uniform(0.0, 1.0),
             )
         )
     return own, (100.0, 0.0), neighbours

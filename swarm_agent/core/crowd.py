@@ -71,7 +71,7 @@ class Gap(NamedTuple):
     distance_m: float
     """Distance now (3-D when both heights are known)."""
     margin_m: float
-    """Safety distance + GPS 2σ of both + dead-reckoning uncertainty."""
+    """Safety distance + 2σ of the GPS error of the distance + dead-reckoning uncertainty."""
 
 
 class Guard(NamedTuple):
@@ -108,42 +108,52 @@ def gaps(
     px, py = own_position
     ds = params.safety_distance_m
     accel = params.max_accel_mps2
+    tol = params.goal_tolerance_m
     vmax = params.max_speed_mps
     out: list[Gap] = []
+    base = ds + _SQRT2 * own_hacc
+    half_accel = 0.5 * accel
+    beyond = reach_m / GAP_SHARE
     for nb in neighbours:
         qx, qy = nb.position_ne
         dx = qx - px
         dy = qy - py
-        h = math.hypot(dx, dy)
-        # Quick reject: even with no margin beyond the safety distance this one is far.
-        if GAP_SHARE * (h - ds) > reach_m:
-            continue
-        wx, wy = nb.velocity_ne
         age = nb.age_s
-        stray = 0.5 * accel * age * age
+        stray = half_accel * age * age
+        widest = base + _SQRT2 * nb.gps_hacc_m + stray  # ≥ the margin below
+        # Goals too close for both: the lower id has the right of way (see above).
+        goal = nb.goal_ne
+        conflict = own_goal is not None and goal is not None and (
+            math.dist(own_goal, goal) < widest + tol
+        )
+        if not conflict:
+            # Quick reject: even the widest margin leaves this one out of reach.
+            far = widest + beyond
+            if dx * dx + dy * dy > far * far:
+                continue
+        h = math.hypot(dx, dy)
+        wx, wy = nb.velocity_ne
         cap = (vmax + math.hypot(wx, wy)) * age
         if stray > cap:
             stray = cap
-        margin = ds + 2.0 * math.hypot(own_hacc, nb.gps_hacc_m) + stray
+        margin = ds + _SQRT2 * math.hypot(own_hacc, nb.gps_hacc_m) + stray
         if own_down is not None and nb.down_m is not None:
             dz = nb.down_m - own_down
             d = math.sqrt(h * h + dz * dz)
         else:
             d = h
+        share = GAP_SHARE
+        if conflict and nb.goal_ne is not None and math.dist(own_goal, nb.goal_ne) < margin + tol:  # type: ignore[arg-type]
+            share = PRIORITY_SHARE if own_id < nb.id else 1.0 - PRIORITY_SHARE
+            if own_id > nb.id and nb.mission_state not in _DOWN:
+                # Keep clear of its goal until it has landed there.
+                keep = _keep_out(nb, own_position, own_down, margin, reach_m)
+                if keep is not None:
+                    out.append(keep)
         if h < EPS:
-            # Right above or below me: no horizontal direction closes on it.
-            continue
+            continue  # right above or below me: no horizontal direction closes on it
         ux = dx / h
         uy = dy / h
-        share = GAP_SHARE
-        if own_goal is not None and nb.goal_ne is not None:
-            if math.dist(own_goal, nb.goal_ne) < margin + params.goal_tolerance_m:
-                share = PRIORITY_SHARE if own_id < nb.id else 1.0 - PRIORITY_SHARE
-                if own_id > nb.id and nb.mission_state not in _DOWN:
-                    # Keep clear of its goal until it has landed there.
-                    keep = _keep_out(nb, own_position, own_down, margin, reach_m)
-                    if keep is not None:
-                        out.append(keep)
         allowed = share * (d - margin)
         away = wx * ux + wy * uy  # its speed away from me
         if away > 0.0:
@@ -154,6 +164,10 @@ def gaps(
         out.append(Gap(nb.id, ux, uy, allowed, d, margin))
     return out
 
+
+#: 2σ of the error of a distance between two GPS fixes whose horizontal accuracies are
+#: DRMS figures h1, h2 (per axis σ = h/√2): 2·sqrt((h1² + h2²)/2) = √2·hypot(h1, h2).
+_SQRT2 = math.sqrt(2.0)
 
 #: Mission states in which a UAV no longer claims its goal (LANDING is still airborne
 #: there, but its height is in the gap), by value: LANDING, DONE.
@@ -236,9 +250,11 @@ def stop_speed(distance_m: float, params: BehaviourParams, latency_s: float = LA
     return max(y * y, 0.0)
 
 
-def overrun(gs: Iterable[Gap], velocity: Vec2, params: BehaviourParams) -> Gap | None:
+def overrun(
+    gs: Iterable[Gap], velocity: Vec2, params: BehaviourParams, latency_s: float = LATENCY_S
+) -> Gap | None:
     """The gap this UAV's own velocity already closes too fast to stop inside, if any
-    (the worst one): then only braking helps."""
+    (the worst one); ``latency_s`` 0 asks whether even braking at once comes too late."""
     vx, vy = velocity
     worst: Gap | None = None
     worst_excess = 0.0
@@ -246,7 +262,7 @@ def overrun(gs: Iterable[Gap], velocity: Vec2, params: BehaviourParams) -> Gap |
         s = vx * g.ux + vy * g.uy
         if s <= 0.0:
             continue
-        excess = s - stop_speed(g.allowed_m, params)
+        excess = s - stop_speed(g.allowed_m, params, latency_s)
         if excess > worst_excess:
             worst = g
             worst_excess = excess
@@ -260,30 +276,43 @@ def guard(
     gs: list[Gap],
     params: BehaviourParams,
     velocity: Vec2 = (0.0, 0.0),
+    forward: Vec2 | None = None,
 ) -> Guard:
     """Bound ``direction``'s speed and step by the gaps; turn further right if blocked.
 
     When the UAV's own ``velocity`` already closes on a gap faster than it could stop
     inside its share, the answer is to brake: step 0 (hold where it is), least speed.
+    ``forward`` (a flock's goal direction, SPEC §5.5) rules out turns against it.
     """
     if not gs or (direction[0] == 0.0 and direction[1] == 0.0):
         return Guard(direction, speed_mps, step_m, None, 0.0, math.inf)
-    hit = overrun(gs, velocity, params)
+    hit = overrun(gs, velocity, params, 0.0)
     if hit is not None:
+        # Only braking at once still stops it inside its share: brake, hold here.
         return Guard(direction, 0.0, 0.0, hit.id, 0.0, 0.0)
+    # Closing on a gap a little too fast to react in time: only directions that do not
+    # close on it are taken (the vehicle turns its closing speed down meanwhile).
+    late = overrun(gs, velocity, params)
     vmax = params.max_speed_mps
     accept = ACCEPT_SPEED_SHARE * vmax
     if accept > speed_mps:
         accept = speed_mps
     free0, who0 = free_distance(gs, direction)
     v0 = min(speed_mps, stop_speed(free0, params))
-    best = Guard(direction, v0, min(step_m, free0), who0, 0.0, free0)
+    if late is not None and direction[0] * late.ux + direction[1] * late.uy > 1e-6:
+        v0 = 0.0
+        who0 = late.id
+    best = Guard(direction, v0, min(step_m, free0) if v0 > 0.0 else 0.0, who0, 0.0, free0)
     if v0 >= accept:
         return best
     n_steps = int(MAX_EXTRA_TURN_DEG // TURN_STEP_DEG)
     for k in range(1, n_steps + 1):
         turn = k * TURN_STEP_DEG
         d = rot_right(direction, math.radians(turn))
+        if forward is not None and d[0] * forward[0] + d[1] * forward[1] < 0.0:
+            break  # further right only turns further back
+        if late is not None and d[0] * late.ux + d[1] * late.uy > 1e-6:
+            continue
         free, who = free_distance(gs, d)
         v = min(speed_mps, stop_speed(free, params))
         if v >= accept:

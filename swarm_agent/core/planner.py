@@ -382,7 +382,15 @@ def decide(
             own.position_ne, own.down_m, hacc, others, params, _reach_m(params), own.id, goal_ne
         )
         if gs:
-            g = crowd.guard(direction, speed, step, gs, params, own.velocity_ne)
+            g = crowd.guard(
+                direction,
+                speed,
+                step,
+                gs,
+                params,
+                own.velocity_ne,
+                f_flock_goal if flocking else None,
+            )
             free = g.free_m
             if g.speed_mps < speed or g.step_m < step or g.extra_turn_deg:
                 limited_by = g.limited_by

@@ -30,6 +30,10 @@ Definitions (SPEC §9, §10; all distances are 3-D Euclidean between true positi
   their population standard deviation; ``samples`` their number. ``None`` when no
   sample counts (a flock of one, or members that never joined).
 
+- ``airborne``: the same closest approaches and violations over every instant both
+  UAVs are in the air (above ``AIRBORNE_M``), take-off, hovering, landing and ALARM
+  included — the figure safety claims are made on.
+
 Pairwise distances are vectorised over UAV pairs and chunks of time steps.
 May import numpy, ``swarm_agent.core.params``, ``swarm_agent.sim.trajectory`` and
 the standard library.
@@ -53,9 +57,11 @@ from swarm_agent.core.params import BehaviourParams
 from swarm_agent.sim.trajectory import Trajectory
 
 __all__ = [
+    "AIRBORNE_M",
     "MISSION_STATES",
     "UavOutcome",
     "UavSpec",
+    "airborne_mask",
     "compute_metrics",
     "mission_mask",
     "nearest_distances",
@@ -64,6 +70,8 @@ __all__ = [
 
 #: States in which a UAV's samples count for distances (SPEC §7: the mission proper).
 MISSION_STATES: frozenset[str] = frozenset({"FLYING", "AT_GOAL"})
+#: Height above the ground from which a UAV counts as airborne for ``airborne``, m.
+AIRBORNE_M = 0.2
 #: Elements per vectorised chunk (time steps × pairs), bounding temporary memory.
 _CHUNK_ELEMENTS = 1_000_000
 #: Above this many UAVs, pairwise distances use one matrix product per instant.
@@ -114,6 +122,18 @@ def mission_mask(traj: Trajectory, states: Collection[str] = MISSION_STATES) -> 
     """(T, N) mask of the samples that count: state in ``states``, position finite."""
     finite = np.isfinite(traj.north_m) & np.isfinite(traj.east_m) & np.isfinite(traj.down_m)
     return traj.in_states(states) & finite
+
+
+def airborne_mask(traj: Trajectory) -> BoolArray:
+    """(T, N) mask of the samples at which a UAV is in the air: above ``AIRBORNE_M``
+    over its start's ground, any state (take-off, hover, landing and ALARM included)."""
+    finite = np.isfinite(traj.north_m) & np.isfinite(traj.east_m) & np.isfinite(traj.down_m)
+    down = traj.down_m
+    # The ground: each UAV's first recorded height (it starts on the ground).
+    first = np.argmax(finite, axis=0)
+    ground = down[first, np.arange(down.shape[1])] if down.size else np.zeros(0)
+    with np.errstate(invalid="ignore"):
+        return finite & (ground[None, :] - down > AIRBORNE_M)
 
 
 def _check_mask(traj: Trajectory, mask: BoolArray | None) -> BoolArray:
@@ -324,6 +344,26 @@ def compute_metrics(
             }
         )
 
+    air = airborne_mask(traj)
+    air_min = _pair_minima(pos, air, i, j)
+    air_violating = np.flatnonzero(air_min < limit)
+    airborne = {
+        "min_distance_m": _opt(air_min.min()) if air_min.size else None,
+        "min_distance_other_m": (
+            _opt(air_min[~same_flock].min()) if np.any(~same_flock) else None
+        ),
+        "safety_violations": int(air_violating.size),
+        "violations": [
+            {
+                "uavs": [ids[i[k]], ids[j[k]]],
+                "kind": "flock" if same_flock[k] else "safety",
+                "min_distance_m": float(air_min[k]),
+                "limit_m": float(limit[k]),
+            }
+            for k in air_violating
+        ],
+    }
+
     return {
         "scenario": scenario,
         "seed": int(seed),
@@ -335,6 +375,7 @@ def compute_metrics(
         "violations": violations,
         "uavs": uavs,
         "flocks": flocks,
+        "airborne": airborne,
     }
 
 

@@ -61,7 +61,8 @@ def test_no_neighbours_flies_straight_to_the_goal_at_max_speed() -> None:
 
 
 def test_head_on_both_turn_right_and_pass_on_opposite_sides() -> None:
-    a, b = own((0.0, 0.0), (2.0, 0.0), id=1), own((4.0, 0.0), (-2.0, 0.0), id=2)
+    # Hovering 4 m apart (closing at speed they would brake first: tests/core/test_crowd.py).
+    a, b = own((0.0, 0.0), (0.0, 0.0), id=1), own((4.0, 0.0), (0.0, 0.0), id=2)
     da = decide(a, (40.0, 0.0), [nb(2, b.position_ne, a.position_ne, vel=b.velocity_ne)], P, 0)
     db = decide(b, (-36.0, 0.0), [nb(1, a.position_ne, b.position_ne, vel=a.velocity_ne)], P, 0)
     for d in (da, db):
