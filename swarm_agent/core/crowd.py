@@ -157,8 +157,18 @@ def gaps(
         allowed = share * (d - margin)
         away = wx * ux + wy * uy  # its speed away from me
         if away > 0.0:
-            # It needs at least its braking distance to stop (or to turn back).
-            allowed += braking_distance_m(away, accel, params.jerk_mps3)
+            # It needs its braking distance to stop (or to turn back) — counted from where
+            # it last reported, since it may have been braking ever since.
+            w = math.hypot(wx, wy)
+            reach_stop = braking_distance_m(w, accel, params.jerk_mps3) / w - age
+            sx = dx + wx * reach_stop
+            sy = dy + wy * reach_stop
+            hs = math.hypot(sx, sy)
+            ds2 = hs * hs + (d * d - h * h)  # the same height difference
+            allowed = share * (math.sqrt(ds2) - margin + stray)
+            if hs >= EPS:
+                ux = sx / hs
+                uy = sy / hs
         if allowed > reach_m:
             continue
         out.append(Gap(nb.id, ux, uy, allowed, d, margin))

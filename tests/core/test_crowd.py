@@ -111,7 +111,13 @@ def test_a_neighbour_moving_away_counts_its_own_braking() -> None:
     still = crowd.gaps((0.0, 0.0), None, 1.0, [nb(2, (10.0, 0.0))], P, 100.0)
     going = crowd.gaps((0.0, 0.0), None, 1.0, [nb(2, (10.0, 0.0), vel=(2.0, 0.0))], P, 100.0)
     extra = braking_distance_m(2.0, P.max_accel_mps2, P.jerk_mps3)
-    assert going[0].allowed_m == pytest.approx(still[0].allowed_m + extra)
+    assert going[0].allowed_m == pytest.approx(still[0].allowed_m + crowd.GAP_SHARE * extra)
+    # Heard 1 s ago: it may have been braking since then, so its stop is counted from
+    # where it was then (dead reckoning alone would put it 2 m further away).
+    old = crowd.gaps(
+        (0.0, 0.0), None, 1.0, [nb(2, (12.0, 0.0), vel=(2.0, 0.0), age=1.0)], P, 100.0
+    )
+    assert old[0].allowed_m == pytest.approx(going[0].allowed_m)
 
 
 def test_old_information_and_poor_gps_widen_the_margin() -> None:
