@@ -296,13 +296,11 @@ def guard(
     """
     if not gs or (direction[0] == 0.0 and direction[1] == 0.0):
         return Guard(direction, speed_mps, step_m, None, 0.0, math.inf)
-    hit = overrun(gs, velocity, params, 0.0)
+    hit = overrun(gs, velocity, params)
     if hit is not None:
-        # Only braking at once still stops it inside its share: brake, hold here.
+        # Braking now is what still stops it inside its share: brake, hold here.
         return Guard(direction, 0.0, 0.0, hit.id, 0.0, 0.0)
-    # Closing on a gap a little too fast to react in time: only directions that do not
-    # close on it are taken (the vehicle turns its closing speed down meanwhile).
-    late = overrun(gs, velocity, params)
+    late: Gap | None = None
     vmax = params.max_speed_mps
     accept = ACCEPT_SPEED_SHARE * vmax
     if accept > speed_mps:

@@ -88,6 +88,9 @@ SLIDE_SPEED_MPS = 0.5
 APPROACH_SHARE = 0.5
 APPROACH_SPEED_MPS = 0.1
 
+#: See :func:`final_radius`.
+FINAL_APPROACH_SHARE = 1.0
+
 #: Blocking test (4.6): the repulsion blocks the goal when cos_sim(F_rep, F_goal) ≤ this.
 BLOCKING_SIMILARITY = -0.7
 
@@ -166,6 +169,8 @@ class Decision:
     """Right turn added by the guard beyond the seed's rules (the chosen way was blocked)."""
     free_m: float = math.inf
     """Free distance along the direction (the guard's; inf when nothing is ahead)."""
+    final_approach: bool = False
+    """Near the goal the guard let it fly straight in (FINAL_APPROACH_SHARE)."""
 
     def to_log_dict(self) -> dict[str, Any]:
         """A JSON-friendly dict: vectors as [north, east] lists, risky as a list of dicts."""
@@ -195,6 +200,7 @@ class Decision:
             "speed_limited_by": self.speed_limited_by,
             "extra_turn_deg": self.extra_turn_deg,
             "free_m": self.free_m if math.isfinite(self.free_m) else None,
+            "final_approach": self.final_approach,
         }
 
 
@@ -373,6 +379,7 @@ def decide(
 
     # --- The crowd guard: slow down, turn further right, or stop (beyond the seed) ------
     speed_rule = ""
+    final = False
     limited_by: int | None = None
     extra_turn = 0.0
     free = math.inf
@@ -382,15 +389,27 @@ def decide(
             own.position_ne, own.down_m, hacc, others, params, _reach_m(params), own.id, goal_ne
         )
         if gs:
-            g = crowd.guard(
-                direction,
-                speed,
-                step,
-                gs,
-                params,
-                own.velocity_ne,
-                f_flock_goal if flocking else None,
-            )
+            g: crowd.Guard | None = None
+            if not flocking and direction != f_goal and goal_distance <= final_radius(params):
+                # Final approach: straight in when the guard lets it (FINAL_APPROACH).
+                g = crowd.guard(f_goal, max_speed, step, gs, params, own.velocity_ne)
+                accept = crowd.ACCEPT_SPEED_SHARE * max_speed
+                if g.extra_turn_deg == 0.0 and g.speed_mps >= accept and g.step_m > 0.0:
+                    final = True
+                    direction = f_goal
+                    speed = max_speed
+                else:
+                    g = None
+            if g is None:
+                g = crowd.guard(
+                    direction,
+                    speed,
+                    step,
+                    gs,
+                    params,
+                    own.velocity_ne,
+                    f_flock_goal if flocking else None,
+                )
             free = g.free_m
             if g.speed_mps < speed or g.step_m < step or g.extra_turn_deg:
                 limited_by = g.limited_by
@@ -443,7 +462,17 @@ def decide(
         speed_limited_by=limited_by,
         extra_turn_deg=extra_turn,
         free_m=free,
+        final_approach=final,
     )
+
+
+def final_radius(params: BehaviourParams) -> float:
+    """Within this distance of its goal a UAV alone flies straight in whenever the crowd
+    guard allows at least half of max speed that way (``FINAL_APPROACH_SHARE`` of the
+    reaction distance), instead of following the seed's repulsion and torque: near a
+    goal they kept a UAV circling a neighbour that hovered beside it (random traffic of
+    30, 1 of 30 UAVs at 5× its ideal time)."""
+    return FINAL_APPROACH_SHARE * params.reaction_distance_m
 
 
 def _reach_m(params: BehaviourParams) -> float:
