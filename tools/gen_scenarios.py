@@ -20,6 +20,21 @@ written. Geometry (metres, north/east from the origin):
 - extra/circle8: 8 UAVs on a circle of radius 20, 45° apart, each to the antipode.
 - extra/cross2x2: flock 1 at (-30, ±3.5) → (30, 0) and flock 2 at (±3.5, -30) → (0, 30),
   crossing at right angles over the origin.
+- crowds/ (issue 11, dense traffic; every UAV within radio reach of the simulated base
+  station at the origin, which sends START — the ``xbee`` model loses every frame
+  beyond 100 m, so no start is farther than ``BASE_REACH_M``):
+  - random<N>_a<A>_s<k>: N UAVs (10, 30, 50) with random starts and goals in a square
+    centred on the origin of N·A m² (A m² per UAV: 1000, 333, 300), starts pairwise
+    ≥ 15 m apart, goals pairwise ≥ 15 m apart, each path ≥ 30 m; layout seed k (1..3).
+  - circle16_r40, circle32_r80, circle64_r80: N UAVs on a circle, each to the antipode.
+  - cross3x3: two flocks of three (triangles of side 7 m) crossing at right angles.
+  - flocks3x4_singles6: three flocks of four (squares of side 7 m) 35 m from the
+    centre at 0°, 120°, 240°, each through the centre to the antipode, and six single
+    UAVs on a 30 m circle between them, each to the antipode.
+  - mixed_circle12, mixed_random18_s<k>: UAVs of different operators at 1, 2 and 3 m/s
+    (in turn) in one sky, each with its speed's preset reaction distance (5/10/15 m).
+  - goal_area7, goal_area4: UAVs from a 40 m circle to goals 6 m apart (a hexagon and
+    its centre; a square of side 6 m).
 
 Reaction distance presets 5/10/15 m for 1/2/3 m/s (SPEC §4) are used where the
 setup does not vary the reaction distance itself. Duration limit: 4 × the ideal
@@ -31,6 +46,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import math
+import random
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -54,6 +70,8 @@ class Uav:
     start: Point
     goals: list[Point]
     flock: int = 0
+    params: dict[str, float] = field(default_factory=dict)
+    """Behaviour keys of this UAV that override the setup's defaults."""
 
 
 @dataclass
@@ -81,8 +99,8 @@ def _path_length(uav: Uav) -> float:
 
 
 def duration_limit(uavs: list[Uav], speed: float) -> int:
-    longest = max(_path_length(u) for u in uavs)
-    return int(math.ceil((4.0 * longest / speed + 30.0) / 10.0) * 10)
+    slowest = max(_path_length(u) / u.params.get("max_speed_mps", speed) for u in uavs)
+    return int(math.ceil((4.0 * slowest + 30.0) / 10.0) * 10)
 
 
 def render(setup: Setup) -> str:
@@ -107,6 +125,7 @@ def render(setup: Setup) -> str:
             f"start = {_point(uav.start)}",
             f"goals = [{', '.join(_point(g) for g in uav.goals)}]",
             f"flock = {uav.flock}",
+            *(f"{k} = {_num(v)}" for k, v in uav.params.items()),
         ]
     return "\n".join(lines) + "\n"
 
@@ -173,6 +192,186 @@ def cross2x2() -> list[Uav]:
         Uav(3, (-3.5, -30.0), [(0.0, 30.0)], 2),
         Uav(4, (3.5, -30.0), [(0.0, 30.0)], 2),
     ]
+
+
+# ---------------------------------------------------------------------------- crowds (issue 11)
+
+#: The simulated base station sits at the origin; no UAV starts farther than this from
+#: it, so that its START reaches every UAV (``xbee`` loss: 10 % to 60 m, then rising to
+#: 100 % at 100 m; START is repeated every 0.5 s until every UAV flies).
+BASE_REACH_M = 90.0
+#: Random traffic: starts pairwise and goals pairwise at least this far apart.
+CROWD_SPACING_M = 15.0
+#: Random traffic: no UAV's goal closer than this to its start.
+CROWD_MIN_PATH_M = 30.0
+#: Random traffic: (UAVs, m² per UAV); three layouts of each.
+CROWD_RANDOM = ((10, 1000.0), (30, 1000.0 / 3.0), (50, 300.0))
+CROWD_LAYOUTS = (1, 2, 3)
+
+
+def _spread_points(
+    rng: random.Random, n: int, side: float, avoid: list[Point] | None = None
+) -> list[Point]:
+    """``n`` points uniform in the square of ``side`` about the origin, pairwise at least
+    ``CROWD_SPACING_M`` apart (random sequential addition); point k at least
+    ``CROWD_MIN_PATH_M`` from ``avoid[k]`` if given. Restarts when it jams."""
+    half = side / 2.0
+    for _ in range(200):
+        out: list[Point] = []
+        tries = 0
+        while len(out) < n and tries < 20_000:
+            tries += 1
+            p = (rng.uniform(-half, half), rng.uniform(-half, half))
+            if any(math.dist(p, q) < CROWD_SPACING_M for q in out):
+                continue
+            if avoid is not None and math.dist(p, avoid[len(out)]) < CROWD_MIN_PATH_M:
+                continue
+            out.append(p)
+        if len(out) == n:
+            return out
+    raise RuntimeError(f"cannot place {n} points {CROWD_SPACING_M} m apart in {side} m")
+
+
+def random_traffic(n: int, area_per_uav_m2: float, layout: int) -> list[Uav]:
+    """N UAVs, random starts and goals in a square of ``n · area_per_uav_m2``."""
+    side = math.sqrt(n * area_per_uav_m2)
+    rng = random.Random(f"swarm-agent crowds random {n} {area_per_uav_m2:g} {layout}")
+    starts = _spread_points(rng, n, side)
+    goals = _spread_points(rng, n, side, avoid=starts)
+    return [Uav(k + 1, starts[k], [goals[k]]) for k in range(n)]
+
+
+def _rotate(p: Point, bearing_rad: float) -> Point:
+    c, s = math.cos(bearing_rad), math.sin(bearing_rad)
+    return (c * p[0] - s * p[1], s * p[0] + c * p[1])
+
+
+def cross3x3() -> list[Uav]:
+    """Two flocks of three (triangles of side 7 m, front pair abreast) crossing at 90°."""
+    back = -30.0 - 7.0 * math.sqrt(3.0) / 2.0
+    flock1 = [(-30.0, -3.5), (-30.0, 3.5), (back, 0.0)]  # flies north
+    uavs = [Uav(k + 1, p, [(30.0, 0.0)], 1) for k, p in enumerate(flock1)]
+    uavs += [Uav(k + 4, (p[1], p[0]), [(0.0, 30.0)], 2) for k, p in enumerate(flock1)]
+    return uavs  # the second flies east
+
+
+def flocks3x4_singles6() -> list[Uav]:
+    """Three flocks of four (squares of side 7 m) 35 m out at 0°, 120°, 240°, each
+    through the centre to the antipode; six singles on a 30 m circle every 60° from 30°
+    (between the flocks' paths), each to the antipode."""
+    uavs: list[Uav] = []
+    square = [(-3.5, -3.5), (-3.5, 3.5), (3.5, -3.5), (3.5, 3.5)]
+    for f in range(3):
+        a = math.radians(120.0 * f)
+        centre = (35.0 * math.cos(a), 35.0 * math.sin(a))
+        goal = (-centre[0], -centre[1])
+        for corner in square:
+            c = _rotate(corner, a)
+            uavs.append(Uav(len(uavs) + 1, (centre[0] + c[0], centre[1] + c[1]), [goal], f + 1))
+    for k in range(6):
+        a = math.radians(30.0 + 60.0 * k)
+        start = (30.0 * math.cos(a), 30.0 * math.sin(a))
+        uavs.append(Uav(len(uavs) + 1, start, [(-start[0], -start[1])]))
+    return uavs
+
+
+def _operator(uav: Uav, k: int) -> Uav:
+    """UAV number ``k`` of the mixed sky flies at 1, 2, 3 m/s in turn, with its preset."""
+    v = SPEEDS[k % len(SPEEDS)]
+    uav.params = {"max_speed_mps": float(v), "reaction_distance_m": REACTION_PRESET[v]}
+    return uav
+
+
+def mixed_circle12() -> list[Uav]:
+    return [_operator(u, k) for k, u in enumerate(_circle(12, 40.0))]
+
+
+def mixed_random18(layout: int) -> list[Uav]:
+    return [_operator(u, k) for k, u in enumerate(random_traffic(18, 10000.0 / 18, layout))]
+
+
+def goal_area(goals: list[Point]) -> list[Uav]:
+    """One UAV per goal, from a 40 m circle (the goals' bearing, turned half a turn)."""
+    uavs = []
+    for k, g in enumerate(goals):
+        a = 2.0 * math.pi * k / len(goals) + math.pi
+        uavs.append(Uav(k + 1, (40.0 * math.cos(a), 40.0 * math.sin(a)), [g]))
+    return uavs
+
+
+def _hexagon(spacing: float) -> list[Point]:
+    ring = [
+        (spacing * math.cos(math.radians(60.0 * k)), spacing * math.sin(math.radians(60.0 * k)))
+        for k in range(6)
+    ]
+    return [*ring, (0.0, 0.0)]
+
+
+def crowd_setups() -> list[Setup]:
+    out: list[Setup] = []
+    base = _ca_defaults(2, 10.0)
+
+    def add(name: str, text: str, uavs: list[Uav], defaults: dict[str, float] = base) -> None:
+        reach = max(math.hypot(*u.start) for u in uavs)
+        if reach > BASE_REACH_M:
+            raise RuntimeError(f"{name}: a start {reach:.1f} m from the base station")
+        out.append(Setup(f"crowds/{name}.toml", name, text, dict(defaults), uavs))
+
+    for n, area in CROWD_RANDOM:
+        side = math.sqrt(n * area)
+        for layout in CROWD_LAYOUTS:
+            add(
+                f"random{n}_a{area:.0f}_s{layout}",
+                f"{n} UAVs, random starts and goals (each set >= 15 m apart) in a "
+                f"{side:.1f} m square ({area:.0f} m2 per UAV), layout {layout}; 2 m/s, "
+                "reaction 10 m",
+                random_traffic(n, area, layout),
+            )
+    for n, radius in ((16, 40.0), (32, 80.0), (64, 80.0)):
+        add(
+            f"circle{n}_r{radius:.0f}",
+            f"{n} UAVs on a {radius:.0f} m circle, each to the antipode; 2 m/s, reaction 10 m",
+            _circle(n, radius),
+        )
+    flocks = _flock_defaults(2, 10.0, 5.0)
+    add(
+        "cross3x3",
+        "2 flocks of 3 crossing at right angles; 2 m/s, reaction 10 m, flock range 5 m",
+        cross3x3(),
+        flocks,
+    )
+    add(
+        "flocks3x4_singles6",
+        "3 flocks of 4 crossing at 120 deg and 6 single UAVs across the middle; 2 m/s, "
+        "reaction 10 m, flock range 5 m",
+        flocks3x4_singles6(),
+        flocks,
+    )
+    add(
+        "mixed_circle12",
+        "12 UAVs of different operators on a 40 m circle at 1, 2, 3 m/s in turn, each to "
+        "the antipode, reaction distance 5/10/15 m by speed",
+        mixed_circle12(),
+    )
+    for layout in (1, 2):
+        add(
+            f"mixed_random18_s{layout}",
+            "18 UAVs of different operators at 1, 2, 3 m/s in turn, random starts and "
+            f"goals in a 100 m square, reaction distance 5/10/15 m by speed, layout {layout}",
+            mixed_random18(layout),
+        )
+    add(
+        "goal_area7",
+        "7 UAVs from a 40 m circle to goals 6 m apart (a hexagon and its centre); 2 m/s, "
+        "reaction 10 m",
+        goal_area(_hexagon(6.0)),
+    )
+    add(
+        "goal_area4",
+        "4 UAVs from a 40 m circle to the corners of a 6 m square; 2 m/s, reaction 10 m",
+        goal_area([(-3.0, -3.0), (-3.0, 3.0), (3.0, 3.0), (3.0, -3.0)]),
+    )
+    return out
 
 
 # ---------------------------------------------------------------------------- the grid
@@ -257,7 +456,7 @@ def setups() -> list[Setup]:
         text = ca[setup][2]
         desc = f"{text}; 2 m/s, reaction distance 10 m"
         out.append(Setup(f"{setup}.toml", setup, desc, _ca_defaults(2, 10.0), geometry()))
-    return out
+    return out + crowd_setups()
 
 
 def main(argv: list[str] | None = None) -> int:
