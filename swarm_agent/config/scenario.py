@@ -10,9 +10,10 @@ duration_limit_s = 180
 
 Extensions beyond SPEC §10 (all optional): top-level ``description``; in ``[world]``
 ``latency_s`` and ``jitter_s`` (radio delivery delay: fixed part and uniform random
-extra, s), ``wind_mps = [north, east]`` (steady wind, m/s), ``gust_mps`` (gust
-amplitude, m/s), ``seed`` (run seed when ``--seed`` is not given) and ``origin``
-(the geodetic origin the simulated GPS and the wire format use).
+extra, s), ``radio_channel`` (``shared``/``off``: the shared 802.15.4 channel),
+``wind_mps = [north, east]`` (steady wind, m/s), ``gust_mps`` (gust amplitude, m/s),
+``seed`` (run seed when ``--seed`` is not given) and ``origin`` (the geodetic origin
+the simulated GPS and the wire format use).
 
 Fault injection (``[[fault]]`` tables, applied by ``swarm_agent.sim.faults``): each
 has a ``kind`` and that kind's fields, see the ``Fault*`` models below and
@@ -100,6 +101,10 @@ class World(ConfigModel):
     """Run seed used when the command line gives none."""
     origin: GeoPoint = DEFAULT_ORIGIN
     """Geodetic origin of the NED frame (simulated GPS fixes and the wire format)."""
+    radio_channel: Literal["shared", "off"] | None = None
+    """``shared``: one 802.15.4 channel (airtime, CSMA-CA, collisions; ``swarm_agent.sim.
+    channel``) on top of the loss model; ``off``: the loss model alone; none: shared
+    for ``packet_loss = "xbee"``, off otherwise."""
     setpoint_hz: Annotated[Number, Field(ge=10, le=100)] | None = None
     """Rate of the agents' offboard setpoint stream in the simulator; none: the planner's
     rate (10 Hz by default), at least 10 Hz. The simulated autopilot latches the latest

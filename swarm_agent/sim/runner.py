@@ -12,6 +12,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from swarm_agent.config.scenario import Scenario, load_scenario
 from swarm_agent.core import messages as msg
 from swarm_agent.core.geo import Origin
@@ -31,6 +33,8 @@ from swarm_agent.sim.world import SimWorld, VehicleSpec, WorldSample
 SIM_EPOCH_S = 1_800_000_000.0
 #: How long the landed/finished agents get to land after the duration limit.
 SHUTDOWN_GRACE_S = 60.0
+#: Spawn key of the agents' boot-time stream (apart from ``SimWorld``'s streams).
+BOOT_STREAM = 11
 
 
 @dataclass
@@ -92,6 +96,7 @@ async def simulate(
         keep_history=False,
         wind_ne_mps=(float(w.wind_mps[0]), float(w.wind_mps[1])),
         gust_std_mps=float(w.gust_mps),
+        radio_channel=w.radio_channel,
         **radio_timing,
     )
     keyring = _keyring(seed)
@@ -155,9 +160,28 @@ async def simulate(
                 await base.radio.send(base.service_frame(msg.Command.START))
             await asyncio.sleep(0.5)
 
+    # With the shared channel, UAVs are switched on up to one comm period apart (real
+    # ones never boot in the same millisecond): their broadcast timers, which keep the
+    # phase of the first GPS fix, would otherwise all fall within the first 0.3 s of
+    # every period. Its own random stream, so nothing else changes.
+    boot = np.zeros(len(agents))
+    if world.channel is not None:
+        boot_rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(BOOT_STREAM,)))
+        boot = boot_rng.uniform(0.0, [a.cfg.params.comm_period_s for a in agents])
+        # The whole UAV is switched on then, its GPS receiver with it.
+        world.gps.next_fix[: len(agents)] += boot
+
+    async def booted(agent: Agent, delay: float) -> AgentResult:
+        if delay > 0:
+            await asyncio.sleep(delay)
+        return await agent.run()
+
     async with asyncio.TaskGroup() as tg:
         world_task = tg.create_task(world.run(), name="world")
-        tasks = [tg.create_task(a.run(), name=f"agent{a.cfg.uav_id}") for a in agents]
+        tasks = [
+            tg.create_task(booted(a, float(d)), name=f"agent{a.cfg.uav_id}")
+            for a, d in zip(agents, boot, strict=True)
+        ]
         start_task = tg.create_task(starter(), name="base-start")
         fault_task = tg.create_task(faults.run(agents), name="faults")
         _, pending = await asyncio.wait(tasks, timeout=scenario.duration_limit_s)
@@ -199,7 +223,10 @@ async def simulate(
         "delivered": world.medium_stats.delivered,
         "lost": world.medium_stats.lost,
         "rejected": _sum_counts(r.radio_stats.get("rejected", {}) for r in results),
+        "channel": "shared" if world.channel is not None else "off",
     }
+    if world.channel is not None:
+        metrics["radio"].update(world.channel.stats.report(world.vehicles.time_s))
     if scenario.fault:
         metrics["faults"] = faults.report(traj, uav_specs, outcomes)
     metrics["simulated_s"] = round(float(traj.t_s[-1]) if len(traj.t_s) else 0.0, 3)

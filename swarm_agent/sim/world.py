@@ -24,6 +24,7 @@ import numpy as np
 import pymap3d
 
 from swarm_agent.radios.sim import SimRadio
+from swarm_agent.sim.channel import SharedChannel, airtime_s
 from swarm_agent.sim.models import (
     FloatArray,
     GpsArrayModel,
@@ -172,6 +173,9 @@ class SimWorld:
     its own stream, so the same seed and the same inputs give the same run.
     ``gps`` is ``"measured"`` (the SPEC §8 receiver) or ``"ideal"``;
     ``packet_loss`` is ``"none"``, ``"xbee"`` or a probability (``RadioLossModel``).
+    ``radio_channel`` is ``"shared"`` (one 802.15.4 channel with airtime, CSMA-CA and
+    collisions, ``swarm_agent.sim.channel``, on top of the loss model), ``"off"`` (the
+    loss model alone) or ``None``: shared for ``"xbee"``, off otherwise.
     Samples of the ground truth are taken at ``sample_hz`` and passed to listeners
     (``add_listener``) and, if ``keep_history``, appended to ``history``.
     """
@@ -193,6 +197,7 @@ class SimWorld:
         radio_latency_s: float = 0.005,
         radio_jitter_s: float = 0.001,
         gps_params: GpsParams | None = None,
+        radio_channel: str | None = None,
     ) -> None:
         if isinstance(vehicles, bool):
             raise ValueError("vehicles: expected a count or a list of VehicleSpec")
@@ -252,6 +257,27 @@ class SimWorld:
         self.radio_model = RadioLossModel(
             packet_loss, range_m=radio_range_m, latency_s=radio_latency_s, jitter_s=radio_jitter_s
         )
+        if radio_channel not in (None, "shared", "off"):
+            raise ValueError(
+                f"radio_channel: expected 'shared', 'off' or None, got {radio_channel!r}"
+            )
+        if radio_channel is None:
+            radio_channel = "shared" if packet_loss == "xbee" else "off"
+        # Its own stream (the fourth): the loss and latency draws stay those of the
+        # loss model alone, so switching the channel on changes nothing else.
+        self._rng_channel = np.random.default_rng(streams[3])
+        self.channel: SharedChannel | None = None
+        if radio_channel == "shared":
+            self.channel = SharedChannel(
+                self.n,
+                now=self._loop_time,
+                call_later=self._call_later,
+                positions=lambda: self.vehicles.pos,
+                deliver=self._deliver,
+                rng=self._rng_channel,
+                range_m=radio_range_m,
+                host_jitter_s=self.dt,
+            )
         self.battery = np.array([s.battery_pct for s in specs], dtype=np.float64)
         self.keep_history = keep_history
         self.history: list[WorldSample] = []
@@ -472,10 +498,21 @@ class SimWorld:
     def radio_closed(self, i: int) -> None:
         self._radio_open[i] = False
 
+    @staticmethod
+    def _loop_time() -> float:
+        return asyncio.get_running_loop().time()
+
+    @staticmethod
+    def _call_later(delay: float, callback: Callable[..., None], *args: object) -> None:
+        asyncio.get_running_loop().call_later(delay, callback, *args)
+
     def broadcast(self, sender: int, frame: bytes) -> None:
         """Deliver ``frame`` from radio ``sender`` to the others after the radio latency.
 
         The loss model decides per receiver from the true distance at sending time.
+        With the shared channel the frame then waits for the channel (CSMA-CA), goes
+        on air and reaches those receivers where no other frame overlapped it, the
+        radio latency less its airtime after it ends.
         """
         self.medium_stats.frames += 1
         pos = self.vehicles.pos
@@ -484,6 +521,11 @@ class SimWorld:
         delivered = self.radio_model.delivered(pos[sender], pos, self._rng_radio) & listening
         idx = np.flatnonzero(delivered)
         self.medium_stats.lost += int(np.count_nonzero(listening)) - idx.size
+        if self.channel is not None:
+            # On air even when no one can decode it; the latency draw as without it.
+            delay = self.radio_model.latency(self._rng_radio) if idx.size else 0.0
+            self.channel.submit(sender, frame, idx, delay - airtime_s(len(frame)))
+            return
         if idx.size == 0:
             return
         delay = self.radio_model.latency(self._rng_radio)
