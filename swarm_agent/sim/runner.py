@@ -8,6 +8,8 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import hashlib
+import itertools
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -216,6 +218,8 @@ async def simulate(
     ]
     uav_specs = [UavSpec.from_params(u.id, u.flock, params[u.id]) for u in uavs]
     metrics = compute_metrics(traj, uav_specs, outcomes, scenario=scenario.name, seed=seed)
+    for u, row in zip(uavs, metrics["uavs"], strict=True):
+        row["ideal_time_s"] = round(ideal_time_s(u.start, u.goals, params[u.id]), 4)
     metrics["timed_out"] = timed_out
     metrics["alarms"] = {str(r.uav_id): r.alarm_reason for r in results if r.alarm_reason}
     metrics["radio"] = {
@@ -231,6 +235,15 @@ async def simulate(
         metrics["faults"] = faults.report(traj, uav_specs, outcomes)
     metrics["simulated_s"] = round(float(traj.t_s[-1]) if len(traj.t_s) else 0.0, 3)
     return SimRun(scenario, seed, traj, results, metrics, timed_out)
+
+
+def ideal_time_s(start: Any, goals: Any, params: Any) -> float:
+    """The dissertation's ideal mission time ``d/v + v/a``: ``d`` the straight legs from
+    the start through the goals, ``v`` the UAV's max speed, ``a`` its max acceleration."""
+    points = [(float(start[0]), float(start[1]))] + [(float(g[0]), float(g[1])) for g in goals]
+    d = sum(math.dist(a, b) for a, b in itertools.pairwise(points))
+    v, a = float(params.max_speed_mps), float(params.max_accel_mps2)
+    return d / v + v / a
 
 
 def _sum_counts(dicts: Any) -> dict[str, int]:

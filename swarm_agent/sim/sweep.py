@@ -51,7 +51,14 @@ Summary per setup (mean and 95 % Student-t CI over runs): mission time (per run 
 mean over its UAVs, only runs where every UAV reached its goal), minimum distance
 (all, other, flock), flock offset mean and std (per run the mean over its flocks),
 the share of runs with safety violations and of unfinished runs, and per UAV its
-mission time and minimum distance.
+mission time and minimum distance. For crowds (issue 11) also: pairs under the safety
+distance per run (``safety_pairs_per_run``; flock members under the minimum flock
+distance: ``flock_pairs_per_run``) and their maximum over runs, the closest approach
+over all runs (``closest_m``, ``closest_other_m``), the share of runs in which every UAV
+reached its goal (``all_reached_share``), the mission time against the ideal
+``d/v + v/a`` (``time_ratio``: per run the mean over the UAVs that arrived;
+``time_ratio_max``: the worst UAV of any run), and the shared radio channel's busy share
+and the share of frame copies lost to collisions.
 
 May import numpy, rich, ``swarm_agent.core``, ``swarm_agent.sim`` (the runner lazily)
 and the standard library.
@@ -127,7 +134,16 @@ RUN_COLUMNS: tuple[str, ...] = (
     "wall_s",
     "uavs_json",
     "flocks_json",
+    # Issue 11 (appended, so older runs.csv files still read, with these cells empty):
+    "safety_pairs",
+    "flock_pairs",
+    "time_ratio_mean",
+    "time_ratio_max",
+    "channel_busy_share",
+    "lost_collision_share",
 )
+#: Columns older versions wrote (a runs.csv with this header reads, the rest empty).
+_OLD_RUN_COLUMNS = RUN_COLUMNS[: RUN_COLUMNS.index("flocks_json") + 1]
 _FLOAT_COLUMNS = frozenset(
     {
         "min_distance_m",
@@ -142,9 +158,13 @@ _FLOAT_COLUMNS = frozenset(
         "reaction_distance_m",
         "flock_range_m",
         "wall_s",
+        "time_ratio_mean",
+        "time_ratio_max",
+        "channel_busy_share",
+        "lost_collision_share",
     }
 )
-_INT_COLUMNS = frozenset({"seed", "safety_violations"})
+_INT_COLUMNS = frozenset({"seed", "safety_violations", "safety_pairs", "flock_pairs"})
 _BOOL_COLUMNS = frozenset({"all_reached"})
 _JSON_COLUMNS = frozenset({"uavs_json", "flocks_json"})
 #: Scenario parameters recorded per setup (for the summary axes and limit lines).
@@ -566,13 +586,16 @@ def read_runs(path: str | Path) -> list[dict[str, Any]]:
     header = next(reader, None)
     if header is None:
         return []
-    if tuple(header) != RUN_COLUMNS:
+    old_format = tuple(header) == _OLD_RUN_COLUMNS
+    if tuple(header) != RUN_COLUMNS and not old_format:
         raise GridError(
             f"{path}: columns {header} differ from this version's {list(RUN_COLUMNS)}; "
             "use a new output directory"
         )
     rows = []
     for lineno, cells in enumerate(reader, start=2):
+        if old_format and len(cells) == len(_OLD_RUN_COLUMNS):
+            cells = cells + [""] * (len(RUN_COLUMNS) - len(cells))
         if len(cells) != len(RUN_COLUMNS):
             raise GridError(f"{path}:{lineno}: expected {len(RUN_COLUMNS)} cells, got {len(cells)}")
         try:
@@ -606,7 +629,23 @@ def metrics_to_row(metrics: Mapping[str, Any]) -> dict[str, Any]:
     flocks = list(metrics.get("flocks", []))
     times = [u.get("mission_time_s") for u in uavs]
     finite_times = [float(t) for t in times if t is not None]
+    ratios = [
+        float(u["mission_time_s"]) / float(u["ideal_time_s"])
+        for u in uavs
+        if u.get("mission_time_s") is not None and u.get("ideal_time_s")
+    ]
+    kinds = [v.get("kind") for v in metrics.get("violations", [])]
+    radio = metrics.get("radio") or {}
+    copies = (radio.get("delivered") or 0) + (radio.get("lost_collision") or 0)
     return {
+        "safety_pairs": sum(1 for k in kinds if k == "safety"),
+        "flock_pairs": sum(1 for k in kinds if k == "flock"),
+        "time_ratio_mean": _mean(ratios),
+        "time_ratio_max": max(ratios) if ratios else None,
+        "channel_busy_share": radio.get("channel_busy_share"),
+        "lost_collision_share": (
+            radio["lost_collision"] / copies if "lost_collision" in radio and copies else None
+        ),
         "all_reached": bool(metrics["all_reached"]),
         "min_distance_m": metrics.get("min_distance_m"),
         "min_distance_other_m": metrics.get("min_distance_other_m"),
@@ -831,6 +870,20 @@ def _ci(values: Iterable[float | None]) -> dict[str, float | int | None]:
     return mean_ci(values).to_dict()
 
 
+def _known(values: Iterable[float | None]) -> list[float]:
+    return [float(v) for v in values if v is not None and math.isfinite(float(v))]
+
+
+def _min(values: Iterable[float | None]) -> float | None:
+    xs = _known(values)
+    return min(xs) if xs else None
+
+
+def _max(values: Iterable[float | None]) -> float | None:
+    xs = _known(values)
+    return max(xs) if xs else None
+
+
 def summarise(
     rows: Sequence[Mapping[str, Any]], setups: Sequence[Setup] = ()
 ) -> list[dict[str, Any]]:
@@ -877,6 +930,16 @@ def summarise(
                     sum(1 for r in ok if (r["safety_violations"] or 0) > 0) / n_ok if n_ok else None
                 ),
                 "unfinished_share": (n_ok - len(finished)) / n_ok if n_ok else None,
+                "all_reached_share": len(finished) / n_ok if n_ok else None,
+                "safety_pairs_per_run": _ci(r["safety_pairs"] for r in ok),
+                "flock_pairs_per_run": _ci(r["flock_pairs"] for r in ok),
+                "safety_pairs_max": _max(r["safety_pairs"] for r in ok),
+                "closest_m": _min(r["min_distance_m"] for r in ok),
+                "closest_other_m": _min(r["min_distance_other_m"] for r in ok),
+                "time_ratio": _ci(r["time_ratio_mean"] for r in ok),
+                "time_ratio_max": _max(r["time_ratio_max"] for r in ok),
+                "channel_busy_share": _ci(r["channel_busy_share"] for r in ok),
+                "lost_collision_share": _ci(r["lost_collision_share"] for r in ok),
                 "per_uav": [
                     {"id": uid, "mission_time_s": _ci(v["t"]), "min_distance_m": _ci(v["d"])}
                     for uid, v in sorted(per_uav.items())
@@ -893,6 +956,21 @@ _SUMMARY_STATS = (
     "min_distance_flock_m",
     "flock_offset_mean_m",
     "flock_offset_std_m",
+    "safety_pairs_per_run",
+    "flock_pairs_per_run",
+    "time_ratio",
+    "channel_busy_share",
+    "lost_collision_share",
+)
+#: Single numbers per setup in summary.csv, after the statistics.
+_SUMMARY_VALUES = (
+    "violation_share",
+    "unfinished_share",
+    "all_reached_share",
+    "safety_pairs_max",
+    "closest_m",
+    "closest_other_m",
+    "time_ratio_max",
 )
 
 
@@ -900,7 +978,7 @@ def _summary_csv(summary: Sequence[Mapping[str, Any]]) -> str:
     cols = ["setup", "group", "scenario", *_SETUP_PARAMS[:3], "runs", "errors"]
     for stat in _SUMMARY_STATS:
         cols += [f"{stat}_mean", f"{stat}_ci", f"{stat}_n"]
-    cols += ["violation_share", "unfinished_share"]
+    cols += list(_SUMMARY_VALUES)
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(cols)
@@ -910,7 +988,7 @@ def _summary_csv(summary: Sequence[Mapping[str, Any]]) -> str:
         cells += [s["runs"], s["errors"]]
         for stat in _SUMMARY_STATS:
             cells += [s[stat]["mean"], s[stat]["ci"], s[stat]["n"]]
-        cells += [s["violation_share"], s["unfinished_share"]]
+        cells += [s[k] for k in _SUMMARY_VALUES]
         w.writerow(["" if c is None else (repr(c) if isinstance(c, float) else c) for c in cells])
     return buf.getvalue()
 

@@ -93,7 +93,7 @@ def test_airtime_from_the_802154_numbers() -> None:
     per_frame = airtime_s(66) + 3.5 * UNIT_BACKOFF_S + CCA_S + TURNAROUND_S
     assert 4.0e-3 < per_frame < 4.5e-3
     assert airtime_s(110) == pytest.approx(133 * 8 / 250_000)
-    with pytest.raises(ValueError, match="exceed the 802.15.4 maximum"):
+    with pytest.raises(ValueError, match=r"exceed the 802\.15\.4 maximum"):
         airtime_s(111)
     with pytest.raises(ValueError, match="payload_bytes"):
         airtime_s(-1)
