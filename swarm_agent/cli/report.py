@@ -62,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
         print(
             f"{s['setup']:<24} runs {s['runs']:>3}  mission time {_fmt(t)} s  "
             f"min distance {_fmt(d)} m  violations {_share(s['violation_share'])}  "
-            f"unfinished {_share(s['unfinished_share'])}"
+            f"unfinished {_share(s['unfinished_share'])}" + _crowd(s)
         )
     print(f"summary in {out / 'summary.csv'}")
     return 0
@@ -102,6 +102,20 @@ def _fmt(stat: dict[str, Any]) -> str:
         return "   n/a      "
     ci = stat["ci"]
     return f"{stat['mean']:6.2f} ± {ci:4.2f}" if ci is not None else f"{stat['mean']:6.2f}       "
+
+
+def _crowd(s: dict[str, Any]) -> str:
+    """Pairs under the safety distance per run, the closest approach, the time ratio."""
+    pairs = s.get("safety_pairs_per_run") or {}
+    if pairs.get("mean") is None:
+        return ""  # a runs.csv of an older version
+    closest = s.get("closest_m")
+    ratio = s.get("time_ratio_max")
+    return (
+        f"  pairs under safety/run {pairs['mean']:.2f} (max {s['safety_pairs_max']:.0f})"
+        f"  closest {'n/a' if closest is None else f'{closest:.2f} m'}"
+        f"  worst time/ideal {'n/a' if ratio is None else f'{ratio:.2f}'}"
+    )
 
 
 def _share(value: float | None) -> str:

@@ -37,6 +37,9 @@ SIM_EPOCH_S = 1_800_000_000.0
 SHUTDOWN_GRACE_S = 60.0
 #: Spawn key of the agents' boot-time stream (apart from ``SimWorld``'s streams).
 BOOT_STREAM = 11
+#: With the shared channel, UAVs are switched on within this many comm periods.
+BOOT_SPREAD_PERIODS = 1.0
+BOOT_GRID_S = 0.1
 
 
 @dataclass
@@ -169,7 +172,13 @@ async def simulate(
     boot = np.zeros(len(agents))
     if world.channel is not None:
         boot_rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(BOOT_STREAM,)))
-        boot = boot_rng.uniform(0.0, [a.cfg.params.comm_period_s for a in agents])
+        boot = BOOT_SPREAD_PERIODS * boot_rng.uniform(
+            0.0, [a.cfg.params.comm_period_s for a in agents]
+        )
+        # On the planner's 0.1 s grid: the agents' timers then still fall on common
+        # instants, which the virtual loop serves in one pass (the broadcasts spread
+        # anyway, by the GPS receivers' first fixes and the host jitter).
+        boot = np.round(boot / BOOT_GRID_S) * BOOT_GRID_S
         # The whole UAV is switched on then, its GPS receiver with it.
         world.gps.next_fix[: len(agents)] += boot
 
