@@ -9,7 +9,9 @@ frame; on top of it this module models the channel itself:
   preamble 4 + SFD 1 + PHR 1 bytes (PHY), frame control 2 + sequence number 1 +
   destination PAN 2 + destination address 2 (broadcast 0xFFFF) + 64-bit source address
   8 + FCS 2 bytes (MAC), and the payload; 8 bits per byte at 250 kbit/s, i.e. 32 µs a
-  byte. A 66-byte FLOCAM message: 89 bytes, 2.848 ms on air (``airtime_s``).
+  byte. A 66-byte FLOCAM message: 89 bytes, 2.848 ms on air (``airtime_s``). (With the
+  XBee's default 16-bit source address, MY = 0, the MAC header is 6 bytes shorter, and
+  its default Digi header, MM = 0, adds a few: within ±0.2 ms either way.)
 - **Unslotted CSMA-CA** (IEEE 802.15.4-2006 §7.5.1.4, the XBee's non-beacon mode):
   before each transmission the sender waits a random number of unit back-off periods
   (0 … 2^BE − 1, 320 µs each; BE starts at macMinBE 3), then listens for one CCA
@@ -20,7 +22,8 @@ frame; on top of it this module models the channel itself:
   FLOCAM frame costs its sender on average 1.12 ms of back-off + 0.128 ms CCA +
   0.192 ms turnaround + 2.848 ms on air ≈ 4.3 ms, of which 2.85–3.2 ms hold the channel
   (the turnaround is the window in which two senders do not hear each other). XBee
-  broadcasts are not acknowledged and not retried.
+  broadcasts are not acknowledged, and with the default RR = 0 sent once (Digi's
+  XBee 802.15.4 guide: "if RR = 0, only one packet is broadcast").
 - **Collisions.** A frame is lost at a receiver if any other frame from a sender within
   ``range_m`` of that receiver overlaps it in time there (no capture effect), and at a
   receiver that transmits itself meanwhile (half duplex). Hidden terminals follow:

@@ -21,9 +21,10 @@ def test_a_uav_hovering_after_a_lost_link_keeps_broadcasting() -> None:
     assert r1.final_state is MissionState.ALARM and "link" in (r1.alarm_reason or "")
     alarm_s = run.metrics["faults"]["mission_start_s"] + 5.0
     # It broadcast once per comm period until the run's end (the duration limit shuts
-    # the agents down), not only until the ALARM.
+    # the agents down), not only until the ALARM. (With the shared radio channel the
+    # UAVs are switched on up to one comm period apart: one frame fewer at most.)
     limit = scenario.duration_limit_s
-    assert r1.radio_stats["frames_sent"] >= 0.9 * (limit - 10.0)
+    assert r1.radio_stats["frames_sent"] >= 0.9 * (limit - 10.0) - 1
     assert r1.radio_stats["frames_sent"] > alarm_s + 20
     # And the other UAV kept hearing it: its last report of UAV 1 is recent.
     assert r2.radio_stats["accepted"]["flocam"] >= 0.8 * r1.radio_stats["frames_sent"]
