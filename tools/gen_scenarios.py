@@ -33,8 +33,9 @@ written. Geometry (metres, north/east from the origin):
     UAVs on a 30 m circle between them, each to the antipode.
   - mixed_circle12, mixed_random18_s<k>: UAVs of different operators at 1, 2 and 3 m/s
     (in turn) in one sky, each with its speed's preset reaction distance (5/10/15 m).
-  - goal_area7, goal_area4: UAVs from a 40 m circle to goals 6 m apart (a hexagon and
-    its centre; a square of side 6 m).
+  - goal_area6, goal_area4: UAVs from 40 m out, each on its goal's bearing, to goals
+    6 m apart (a hexagon of side 6 m; a square of side 6 m). No goal is enclosed by
+    others: a UAV hovering at each of them would leave a way in only 3 m from two.
 
 Reaction distance presets 5/10/15 m for 1/2/3 m/s (SPEC §4) are used where the
 setup does not vary the reaction distance itself. Duration limit: 4 × the ideal
@@ -291,20 +292,23 @@ def mixed_random18(layout: int) -> list[Uav]:
 
 
 def goal_area(goals: list[Point]) -> list[Uav]:
-    """One UAV per goal, from a 40 m circle (the goals' bearing, turned half a turn)."""
+    """One UAV per goal, each from 40 m out on its goal's bearing from the centre: they
+    converge on the area, every goal reachable from outside (none enclosed by others,
+    whose hovering UAVs would block the way in at 3 m)."""
     uavs = []
     for k, g in enumerate(goals):
-        a = 2.0 * math.pi * k / len(goals) + math.pi
+        a = math.atan2(g[1], g[0])
         uavs.append(Uav(k + 1, (40.0 * math.cos(a), 40.0 * math.sin(a)), [g]))
     return uavs
 
 
-def _hexagon(spacing: float) -> list[Point]:
-    ring = [
-        (spacing * math.cos(math.radians(60.0 * k)), spacing * math.sin(math.radians(60.0 * k)))
-        for k in range(6)
+def _ring(n: int, spacing: float) -> list[Point]:
+    """``n`` points on a circle, neighbours ``spacing`` apart."""
+    radius = spacing / (2.0 * math.sin(math.pi / n))
+    return [
+        (radius * math.cos(2.0 * math.pi * k / n), radius * math.sin(2.0 * math.pi * k / n))
+        for k in range(n)
     ]
-    return [*ring, (0.0, 0.0)]
 
 
 def crowd_setups() -> list[Setup]:
@@ -361,14 +365,15 @@ def crowd_setups() -> list[Setup]:
             mixed_random18(layout),
         )
     add(
-        "goal_area7",
-        "7 UAVs from a 40 m circle to goals 6 m apart (a hexagon and its centre); 2 m/s, "
-        "reaction 10 m",
-        goal_area(_hexagon(6.0)),
+        "goal_area6",
+        "6 UAVs from a 40 m circle to goals 6 m apart (a hexagon of side 6 m), each from "
+        "its goal's side; 2 m/s, reaction 10 m",
+        goal_area(_ring(6, 6.0)),
     )
     add(
         "goal_area4",
-        "4 UAVs from a 40 m circle to the corners of a 6 m square; 2 m/s, reaction 10 m",
+        "4 UAVs from a 40 m circle to the corners of a 6 m square, each from its corner's "
+        "side; 2 m/s, reaction 10 m",
         goal_area([(-3.0, -3.0), (-3.0, 3.0), (3.0, 3.0), (3.0, -3.0)]),
     )
     return out
