@@ -822,6 +822,8 @@ def run_sweep(
                     s.name, s.group, s.scenario_ref, path, seed, s.params, run_dir, figures, runner
                 )
             )
+    # Seed-major: an interrupted sweep has every setup at about the same repetition count.
+    tasks.sort(key=lambda t: t.seed)
     skipped = len(setups) * repeat - len(tasks)
 
     failed = 0
