@@ -8,10 +8,14 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import hashlib
+import itertools
+import math
 from collections.abc import Callable, Coroutine
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from swarm_agent.config.scenario import Scenario, load_scenario
 from swarm_agent.core import messages as msg
@@ -36,6 +40,11 @@ SIM_EPOCH_S = 1_800_000_000.0
 Observer = Callable[[Radio, msg.Keyring, Callable[[], float], Origin], Coroutine[Any, Any, None]]
 #: How long the landed/finished agents get to land after the duration limit.
 SHUTDOWN_GRACE_S = 60.0
+#: Spawn key of the agents' boot-time stream (apart from ``SimWorld``'s streams).
+BOOT_STREAM = 11
+#: With the shared channel, UAVs are switched on within this many comm periods.
+BOOT_SPREAD_PERIODS = 1.0
+BOOT_GRID_S = 0.1
 
 
 @dataclass
@@ -102,6 +111,7 @@ async def simulate(
         keep_history=False,
         wind_ne_mps=(float(w.wind_mps[0]), float(w.wind_mps[1])),
         gust_std_mps=float(w.gust_mps),
+        radio_channel=w.radio_channel,
         **radio_timing,
     )
     keyring = _keyring(seed)
@@ -165,9 +175,34 @@ async def simulate(
                 await base.radio.send(base.service_frame(msg.Command.START))
             await asyncio.sleep(0.5)
 
+    # With the shared channel, UAVs are switched on up to one comm period apart (real
+    # ones never boot in the same millisecond): their broadcast timers, which keep the
+    # phase of the first GPS fix, would otherwise all fall within the first 0.3 s of
+    # every period. Its own random stream, so nothing else changes.
+    boot = np.zeros(len(agents))
+    if world.channel is not None:
+        boot_rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(BOOT_STREAM,)))
+        boot = BOOT_SPREAD_PERIODS * boot_rng.uniform(
+            0.0, [a.cfg.params.comm_period_s for a in agents]
+        )
+        # On the planner's 0.1 s grid: the agents' timers then still fall on common
+        # instants, which the virtual loop serves in one pass (the broadcasts spread
+        # anyway, by the GPS receivers' first fixes and the host jitter).
+        boot = np.round(boot / BOOT_GRID_S) * BOOT_GRID_S
+        # The whole UAV is switched on then, its GPS receiver with it.
+        world.gps.next_fix[: len(agents)] += boot
+
+    async def booted(agent: Agent, delay: float) -> AgentResult:
+        if delay > 0:
+            await asyncio.sleep(delay)
+        return await agent.run()
+
     async with asyncio.TaskGroup() as tg:
         world_task = tg.create_task(world.run(), name="world")
-        tasks = [tg.create_task(a.run(), name=f"agent{a.cfg.uav_id}") for a in agents]
+        tasks = [
+            tg.create_task(booted(a, float(d)), name=f"agent{a.cfg.uav_id}")
+            for a, d in zip(agents, boot, strict=True)
+        ]
         start_task = tg.create_task(starter(), name="base-start")
         fault_task = tg.create_task(faults.run(agents), name="faults")
         watch_task = (
@@ -209,6 +244,8 @@ async def simulate(
     ]
     uav_specs = [UavSpec.from_params(u.id, u.flock, params[u.id]) for u in uavs]
     metrics = compute_metrics(traj, uav_specs, outcomes, scenario=scenario.name, seed=seed)
+    for u, row in zip(uavs, metrics["uavs"], strict=True):
+        row["ideal_time_s"] = round(ideal_time_s(u.start, u.goals, params[u.id]), 4)
     metrics["timed_out"] = timed_out
     metrics["alarms"] = {str(r.uav_id): r.alarm_reason for r in results if r.alarm_reason}
     metrics["goal_blocked"] = {
@@ -219,11 +256,23 @@ async def simulate(
         "delivered": world.medium_stats.delivered,
         "lost": world.medium_stats.lost,
         "rejected": _sum_counts(r.radio_stats.get("rejected", {}) for r in results),
+        "channel": "shared" if world.channel is not None else "off",
     }
+    if world.channel is not None:
+        metrics["radio"].update(world.channel.stats.report(world.vehicles.time_s))
     if scenario.fault:
         metrics["faults"] = faults.report(traj, uav_specs, outcomes)
     metrics["simulated_s"] = round(float(traj.t_s[-1]) if len(traj.t_s) else 0.0, 3)
     return SimRun(scenario, seed, traj, results, metrics, timed_out)
+
+
+def ideal_time_s(start: Any, goals: Any, params: Any) -> float:
+    """The dissertation's ideal mission time ``d/v + v/a``: ``d`` the straight legs from
+    the start through the goals, ``v`` the UAV's max speed, ``a`` its max acceleration."""
+    points = [(float(start[0]), float(start[1]))] + [(float(g[0]), float(g[1])) for g in goals]
+    d = sum(math.dist(a, b) for a, b in itertools.pairwise(points))
+    v, a = float(params.max_speed_mps), float(params.max_accel_mps2)
+    return d / v + v / a
 
 
 def _sum_counts(dicts: Any) -> dict[str, int]:
