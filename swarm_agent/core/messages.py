@@ -113,6 +113,10 @@ _U16_MAX: Final = 0xFFFF
 _U32_MAX: Final = 0xFFFFFFFF
 _I32_MAX: Final = 0x7FFFFFFF
 _FLAG_HAS_GOAL: Final = 0x01
+#: Bits 1–4 of the FLOCAM flags carry the alarm cause; bits 5–7 are reserved (zero).
+_CAUSE_SHIFT: Final = 1
+_CAUSE_MAX: Final = 0x0F
+_FLAGS_KNOWN: Final = _FLAG_HAS_GOAL | (_CAUSE_MAX << _CAUSE_SHIFT)
 _E7: Final = 10_000_000
 
 
@@ -174,6 +178,8 @@ class Flocam:
     """GPS horizontal accuracy (1σ as the receiver reports it), metres."""
     mission_state: int = 0
     """Sender's mission state (runtime MissionState value)."""
+    alarm_cause: int = 0
+    """Why it is in ALARM (``AlarmCause`` value, 0..15; 0 otherwise)."""
 
     def __post_init__(self) -> None:
         _check_header(self.sender_id, self.message_id, self.timestamp_s)
@@ -193,6 +199,7 @@ class Flocam:
         if self.gps_hacc_m < 0:
             raise ValueError(f"gps_hacc_m must not be negative, got {self.gps_hacc_m}")
         _check_int("mission_state", self.mission_state, 0xFF)
+        _check_int("alarm_cause", self.alarm_cause, _CAUSE_MAX)
 
     @property
     def has_goal(self) -> bool:
@@ -353,7 +360,7 @@ def _payload(msg: Message) -> bytes:
             ad,
             glat,
             glon,
-            _FLAG_HAS_GOAL if has_goal else 0,
+            (_FLAG_HAS_GOAL if has_goal else 0) | (msg.alarm_cause << _CAUSE_SHIFT),
             msg.flock,
             hacc_cm,
             msg.mission_state,
@@ -407,7 +414,7 @@ def _decode_payload(
     )
     if not (-90 * _E7 <= lat <= 90 * _E7 and -180 * _E7 <= lon <= 180 * _E7):
         return f"position out of range ({lat}, {lon}) e-7 deg"
-    if flags & ~_FLAG_HAS_GOAL:
+    if flags & ~_FLAGS_KNOWN:
         return f"reserved flag bits set: {flags:#04x}"
     goal_lat: float | None = None
     goal_lon: float | None = None
@@ -431,6 +438,7 @@ def _decode_payload(
         flock=flock,
         gps_hacc_m=hacc / 100.0,
         mission_state=state,
+        alarm_cause=(flags >> _CAUSE_SHIFT) & _CAUSE_MAX,
     )
 
 

@@ -30,6 +30,53 @@ class MissionState(IntEnum):
     ALARM = 7
 
 
+class AlarmCause(IntEnum):
+    """Why a UAV is in ALARM, as a code small enough for FLOCAM's flags (4 bits)."""
+
+    NONE = 0
+    TASK = 1
+    """A coroutine of the agent or its mission sequencer died."""
+    LINK = 2
+    """The flight-controller link was lost."""
+    TELEMETRY = 3
+    """Telemetry went stale."""
+    BATTERY = 4
+    GEOFENCE = 5
+    PILOT = 6
+    """The flight mode was changed outside the agent (a pilot or ground station)."""
+    RADIO = 7
+    CLOCK = 8
+    """Authenticated frames keep failing the freshness window: a wall clock is wrong."""
+    SHUTDOWN = 9
+    OTHER = 15
+
+
+#: Reason text prefixes (as the agent words them) → cause; first match wins.
+_CAUSE_PREFIXES: tuple[tuple[str, AlarmCause], ...] = (
+    ("task ", AlarmCause.TASK),
+    ("mission sequencer", AlarmCause.TASK),
+    ("vehicle link", AlarmCause.LINK),
+    ("telemetry", AlarmCause.TELEMETRY),
+    ("battery", AlarmCause.BATTERY),
+    ("geofence", AlarmCause.GEOFENCE),
+    ("flight mode", AlarmCause.PILOT),
+    ("radio", AlarmCause.RADIO),
+    ("clock", AlarmCause.CLOCK),
+    ("shutdown", AlarmCause.SHUTDOWN),
+)
+
+
+def alarm_cause(reason: str | None) -> AlarmCause:
+    """The cause code of an ALARM reason (``NONE`` for no reason, ``OTHER`` if unknown)."""
+    if not reason:
+        return AlarmCause.NONE
+    text = reason.strip().lower()
+    for prefix, cause in _CAUSE_PREFIXES:
+        if text.startswith(prefix):
+            return cause
+    return AlarmCause.OTHER
+
+
 class MissionEvent(IntEnum):
     """What can happen to a mission."""
 

@@ -22,7 +22,13 @@ from typing import Any, TypeVar
 from swarm_agent.core import messages as msg
 from swarm_agent.core.distances import braking_distance_m
 from swarm_agent.core.goal_block import GoalBlock, GoalBlockWatch
-from swarm_agent.core.mission import AIRBORNE_STATES, Mission, MissionEvent, MissionState
+from swarm_agent.core.mission import (
+    AIRBORNE_STATES,
+    Mission,
+    MissionEvent,
+    MissionState,
+    alarm_cause,
+)
 from swarm_agent.core.neighbour_table import NeighbourTable, neighbour_state_from_flocam
 from swarm_agent.core.neighbours import OwnState, Vec3
 from swarm_agent.core.planner import Decision, decide
@@ -493,6 +499,11 @@ class Agent:
             flock=self.cfg.flock,
             gps_hacc_m=hacc,
             mission_state=int(self.mission.state),
+            alarm_cause=(
+                int(alarm_cause(self.mission.alarm_reason))
+                if self.mission.state is MissionState.ALARM
+                else 0
+            ),
         )
 
     async def _receive(self) -> None:

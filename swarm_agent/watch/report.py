@@ -151,7 +151,7 @@ def _uav_log(path: Path, uav: int, recs: list[dict[str, Any]], params: Behaviour
         reached_goals=len(goals) if reached else max(0, len(goals) - 1),
         mission_time_s=flying_s if reached else None,
         final_state=states[-1],
-        alarm_reason="ALARM heard (the reason is not on the radio)" if "ALARM" in states else None,
+        alarm_reason=_alarm_reason(recs) if "ALARM" in states else None,
         radio={"frames_received": len(recs)},
     )
 
@@ -192,3 +192,11 @@ def write_watch_report(
 
         paths.append(write_replay(out_dir / "replay.html", traj, metrics, logs[0].params, goals))
     return FlightReport(out_dir, metrics, traj, paths, warnings)
+
+
+def _alarm_reason(recs: list[dict[str, Any]]) -> str:
+    """What the ground knows of an ALARM: the cause code the UAV broadcast."""
+    causes = [str(r["alarm"]) for r in recs if r.get("state") == "ALARM" and r.get("alarm")]
+    if not causes:
+        return "ALARM heard (no cause on the radio)"
+    return f"ALARM heard: {causes[-1]} (the full reason is in the UAV's log)"

@@ -13,7 +13,7 @@ from typing import Any
 
 from swarm_agent.core import messages as msg
 from swarm_agent.core.geo import Origin
-from swarm_agent.core.mission import MissionState
+from swarm_agent.core.mission import AlarmCause, MissionState
 
 #: Message ids kept per UAV for the loss estimate.
 LOSS_WINDOW = 60
@@ -24,6 +24,16 @@ LOSS_ALERT = 0.2
 #: GPS accuracy above this is flagged, metres.
 GPS_ALERT_M = 3.0
 _ID_MOD = 1 << 32
+
+
+def cause_name(value: int) -> str:
+    """The ALARM cause's name in lower case ("" for none, its number when unknown)."""
+    if value == 0:
+        return ""
+    try:
+        return AlarmCause(value).name.lower()
+    except ValueError:
+        return str(value)
 
 
 def state_name(value: int) -> str:
@@ -49,6 +59,8 @@ class Heard:
     flock: int
     gps_hacc_m: float
     state: str
+    alarm: str = ""
+    """The ALARM cause it broadcasts (``AlarmCause`` name, lower case), or ""."""
 
     def record(self) -> dict[str, Any]:
         """The JSON-lines record (``event: "flocam"``)."""
@@ -64,6 +76,7 @@ class Heard:
             "flock": self.flock,
             "hacc": round(self.gps_hacc_m, 2),
             "state": self.state,
+            **({"alarm": self.alarm} if self.alarm else {}),
         }
 
 
@@ -200,6 +213,7 @@ class SwarmView:
             flock=m.flock,
             gps_hacc_m=m.gps_hacc_m,
             state=state_name(m.mission_state),
+            alarm=cause_name(m.alarm_cause),
         )
         tr = self.tracks.get(h.uav)
         if tr is None:
@@ -252,7 +266,7 @@ class SwarmView:
             heading = math.degrees(math.atan2(h.vel[1], h.vel[0])) % 360.0 if speed > 0.2 else None
             alerts: list[str] = []
             if h.state == "ALARM":
-                alerts.append("ALARM")
+                alerts.append(f"ALARM: {h.alarm}" if h.alarm else "ALARM")
             if age > SILENT_PERIODS * self.comm_period_s:
                 alerts.append(f"silent {age:.0f} s")
             if loss is not None and loss > LOSS_ALERT:

@@ -120,6 +120,7 @@ def flocams(draw: st.DrawFn) -> Flocam:
         flock=draw(u16),
         gps_hacc_m=draw(st.floats(0, 655.35)),
         mission_state=draw(st.integers(0, 255)),
+        alarm_cause=draw(st.integers(0, 15)),
     )
 
 
@@ -209,6 +210,7 @@ def test_flocam_saturates_velocity_accel_and_accuracy() -> None:
         ({"flock": 65536}, "flock"),
         ({"gps_hacc_m": -1.0}, "gps_hacc_m"),
         ({"mission_state": 256}, "mission_state"),
+        ({"alarm_cause": 16}, "alarm_cause"),
     ],
 )
 def test_flocam_refuses_bad_values(kw: dict[str, object], text: str) -> None:
@@ -444,3 +446,17 @@ def test_keyfile_single_key_needs_no_send_line() -> None:
 def test_parse_keyfile_errors_name_the_problem(text: str, error: str) -> None:
     with pytest.raises(ValueError, match=error):
         parse_keyfile(text)
+
+
+def test_alarm_cause_travels_in_the_flags_and_names_the_reason() -> None:
+    from swarm_agent.core.mission import AlarmCause, alarm_cause
+
+    assert alarm_cause("vehicle link lost") is AlarmCause.LINK
+    assert alarm_cause("telemetry stale (1.20 s)") is AlarmCause.TELEMETRY
+    assert alarm_cause("flight mode changed to HOLD (pilot took over?)") is AlarmCause.PILOT
+    assert alarm_cause("task receive died: RuntimeError()") is AlarmCause.TASK
+    assert alarm_cause("something new") is AlarmCause.OTHER
+    assert alarm_cause(None) is AlarmCause.NONE
+    msg = flocam(mission_state=7, alarm_cause=int(AlarmCause.GEOFENCE))
+    got = fresh_accept(encode(msg, RING))
+    assert isinstance(got, Flocam) and got.alarm_cause == AlarmCause.GEOFENCE
