@@ -20,6 +20,9 @@ written. Geometry (metres, north/east from the origin):
 - extra/circle8: 8 UAVs on a circle of radius 20, 45° apart, each to the antipode.
 - extra/cross2x2: flock 1 at (-30, ±3.5) → (30, 0) and flock 2 at (±3.5, -30) → (0, 30),
   crossing at right angles over the origin.
+- relay/random50_200m: 50 UAVs, random starts and goals (each set ≥ 15 m apart) in a
+  200 m square centred on the base station — beyond the XBee model's 100 m reach from
+  it, so START and LAND reach the far UAVs only through the command relay.
 
 Reaction distance presets 5/10/15 m for 1/2/3 m/s (SPEC §4) are used where the
 setup does not vary the reaction distance itself. Duration limit: 4 × the ideal
@@ -31,6 +34,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import math
+import random
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -178,6 +182,24 @@ def cross2x2() -> list[Uav]:
 # ---------------------------------------------------------------------------- the grid
 
 
+def _scatter(rng: random.Random, n: int, half: float, min_sep: float) -> list[Point]:
+    points: list[Point] = []
+    while len(points) < n:
+        p = (round(rng.uniform(-half, half), 1), round(rng.uniform(-half, half), 1))
+        if all(math.dist(p, q) >= min_sep for q in points):
+            points.append(p)
+    return points
+
+
+def random_traffic(n: int, side: float, seed: int, min_sep: float = 15.0) -> list[Uav]:
+    """``n`` UAVs with random starts and goals in a square of ``side`` metres centred on
+    the origin; starts ≥ ``min_sep`` apart, goals too (reproducible for ``seed``)."""
+    rng = random.Random(seed)
+    starts = _scatter(rng, n, side / 2.0, min_sep)
+    goals = _scatter(rng, n, side / 2.0, min_sep)
+    return [Uav(k + 1, s, [g]) for k, (s, g) in enumerate(zip(starts, goals, strict=True))]
+
+
 def _ca_defaults(v: int, r: float) -> dict[str, float]:
     return {
         "max_speed_mps": float(v),
@@ -250,6 +272,16 @@ def setups() -> list[Setup]:
             "2 flocks of 2 crossing at right angles; 2 m/s, reaction 10 m, flock range 5 m",
             _flock_defaults(2, 10.0, 5.0),
             cross2x2(),
+        )
+    )
+    out.append(
+        Setup(
+            "relay/random50_200m_v2_r10_s1.toml",
+            "random50_200m_v2_r10_s1",
+            "50 UAVs, random starts and goals in a 200 m square around the base station "
+            "(seed 1); 2 m/s, reaction 10 m",
+            _ca_defaults(2, 10.0),
+            random_traffic(50, 200.0, seed=1),
         )
     )
     # Convenience copies at 2 m/s and 10 m (the demo flies scenarios/ca4.toml).

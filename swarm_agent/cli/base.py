@@ -23,6 +23,13 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--target", type=int, default=0, help="UAV id (0: all, the default)")
     p.add_argument("--repeat", type=int, default=3, help="send this many times (lossy links)")
     p.add_argument("--listen", type=float, default=2.5, help="seconds to watch for responses")
+    p.add_argument(
+        "--hops",
+        type=int,
+        default=None,
+        help="how many times UAVs may relay the command to UAVs out of reach "
+        "(default 8; 0: not relayed, the 31-byte frame of agents without the relay)",
+    )
     p.set_defaults(func=run)
 
 
@@ -35,6 +42,8 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--repeat must be >= 1 (got {args.repeat})")
     if not 0 <= args.target <= 65535:
         raise UsageError(f"--target must be a UAV id 0..65535 (got {args.target})")
+    if args.hops is not None and not 0 <= args.hops <= 255:
+        raise UsageError(f"--hops must be 0..255 (got {args.hops})")
     if args.listen < 0:
         raise UsageError(f"--listen must be >= 0 (got {args.listen})")
     try:
@@ -58,11 +67,12 @@ def run(args: argparse.Namespace) -> int:
 async def _send(
     radio: Radio, keyring: Keyring, command: Command, args: argparse.Namespace
 ) -> CommandReport:
-    from swarm_agent.runtime.base_station import BaseStation
+    from swarm_agent.runtime.base_station import DEFAULT_HOP_LIMIT, BaseStation
 
+    hops = DEFAULT_HOP_LIMIT if args.hops is None else args.hops
     await radio.open()
     try:
-        return await BaseStation(radio, keyring).command(
+        return await BaseStation(radio, keyring, hop_limit=hops).command(
             command, target_id=args.target, repeat=args.repeat, listen_after_s=args.listen
         )
     finally:

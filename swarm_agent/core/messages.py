@@ -24,6 +24,18 @@ flock group (u16), GPS horizontal accuracy (u16, cm), mission state (u8).
 Frame: 66 bytes. SERVICE payload (3 bytes): command (u8), target id (u16, 0 = all).
 Frame: 31 bytes. Both fit the 100-byte payload of one XBee 802.15.4 frame.
 
+Relayable SERVICE (33 bytes; the same version, told apart by its length): the payload
+has a fourth byte, the hop limit (u8, 1…255, signed with the rest), set by the base
+station; after the tag comes one byte *outside* the tag, the hop count (u8, 0 from the
+base station). An agent that accepts such a frame re-broadcasts the very same bytes
+with the hop count plus one, if the count is below the limit (``relay_copy``). Like the
+TTL in IPsec AH, the count is a mutable field left out of the tag, so every copy keeps
+the base station's tag; the signed limit bounds it (a count above the limit is
+``bad_value``), and the replay check makes every copy after the first a receiver hears
+harmless. Someone without the key can only raise the count of a copy he overheard (so
+that fewer UAVs relay it) — no more than jamming that copy would do. A 31-byte SERVICE
+is a hop limit of 0: never relayed (what agents before the relay sent and accept).
+
 The key id is inside the authenticated header, so a tag cannot be moved to another
 key. A 96-bit tag is far beyond what an attacker can brute-force over a 250 kbit/s
 radio. Replays are stopped the MAVLink-2-signing way: the verifier remembers the
@@ -61,6 +73,7 @@ KEY_BYTES: Final = 32
 _HEADER = struct.Struct("<BBBBHI6s")
 _FLOCAM = struct.Struct("<iiihhhhhhiiBHHB")
 _SERVICE = struct.Struct("<BH")
+_SERVICE_RELAY = struct.Struct("<BHB")
 HEADER_BYTES: Final = _HEADER.size
 
 
@@ -87,7 +100,11 @@ FRAME_BYTES: Final[dict[MsgType, int]] = {
     t: HEADER_BYTES + n + TAG_BYTES for t, n in _PAYLOAD_BYTES.items()
 }
 """Exact size of a frame of each type."""
-MAX_FRAME_BYTES: Final = max(FRAME_BYTES.values())
+SERVICE_RELAY_FRAME_BYTES: Final = HEADER_BYTES + _SERVICE_RELAY.size + TAG_BYTES + 1
+"""Size of a relayable SERVICE frame (hop limit signed, hop count after the tag)."""
+FRAME_SIZES: Final = frozenset((*FRAME_BYTES.values(), SERVICE_RELAY_FRAME_BYTES))
+"""Every length a valid frame can have."""
+MAX_FRAME_BYTES: Final = max(FRAME_SIZES)
 assert MAX_FRAME_BYTES <= 100, "a frame must fit one XBee 802.15.4 payload"
 
 RejectReason = Literal[
@@ -207,12 +224,23 @@ class Service:
     command: Command
     target_id: int = 0
     """UAV the command is for; 0 = all."""
+    hop_limit: int = 0
+    """How many times agents may relay it (signed); 0: never (the 31-byte frame)."""
+    hops: int = 0
+    """Relays so far (on the wire after the tag, not signed); 0 from the base station."""
 
     def __post_init__(self) -> None:
         _check_header(self.sender_id, self.message_id, self.timestamp_s)
         if not isinstance(self.command, Command):
             raise ValueError(f"command must be a Command, got {self.command!r}")
         _check_int("target_id", self.target_id, _U16_MAX)
+        _check_int("hop_limit", self.hop_limit, 0xFF)
+        _check_int("hops", self.hops, self.hop_limit)
+
+    @property
+    def relayable(self) -> bool:
+        """Whether an agent that accepts it should re-broadcast it."""
+        return self.hops < self.hop_limit
 
 
 Message = Flocam | Service
@@ -355,11 +383,14 @@ def _payload(msg: Message) -> bytes:
             hacc_cm,
             msg.mission_state,
         )
+    if msg.hop_limit:
+        return _SERVICE_RELAY.pack(int(msg.command), msg.target_id, msg.hop_limit)
     return _SERVICE.pack(int(msg.command), msg.target_id)
 
 
 def encode(msg: Message, keyring: Keyring) -> bytes:
-    """One authenticated frame for ``msg``, tagged with the keyring's send key."""
+    """One authenticated frame for ``msg``, tagged with the keyring's send key (a
+    SERVICE with a hop limit: the 33-byte relayable frame, its hop count last)."""
     mtype = MsgType.FLOCAM if isinstance(msg, Flocam) else MsgType.SERVICE
     header = _HEADER.pack(
         MAGIC,
@@ -371,7 +402,19 @@ def encode(msg: Message, keyring: Keyring) -> bytes:
         _ts_units(msg.timestamp_s).to_bytes(6, "little"),
     )
     body = header + _payload(msg)
-    return body + _tag(keyring.send_key, body)
+    frame = body + _tag(keyring.send_key, body)
+    if isinstance(msg, Service) and msg.hop_limit:
+        frame += bytes((msg.hops,))
+    return frame
+
+
+def relay_copy(frame: bytes, service: Service) -> bytes | None:
+    """The copy of an accepted relayable SERVICE ``frame`` to re-broadcast: the same
+    bytes, hop count plus one — or None when ``service`` (what the verifier made of
+    ``frame``) is not to be relayed (a 31-byte frame, or the hop limit reached)."""
+    if not service.relayable or len(frame) != SERVICE_RELAY_FRAME_BYTES:
+        return None
+    return bytes(frame[:-1]) + bytes((service.hops + 1,))
 
 
 def next_timestamp(previous_s: float | None, wall_now_s: float) -> float:
@@ -391,14 +434,27 @@ def next_timestamp(previous_s: float | None, wall_now_s: float) -> float:
 
 
 def _decode_payload(
-    mtype: MsgType, sender_id: int, message_id: int, timestamp_s: float, payload: bytes
+    mtype: MsgType,
+    sender_id: int,
+    message_id: int,
+    timestamp_s: float,
+    payload: bytes,
+    hops: int = 0,
 ) -> Message | str:
     """The message, or a description of the bad value."""
     if mtype is MsgType.SERVICE:
-        cmd, target = _SERVICE.unpack(payload)
+        hop_limit = 0
+        if len(payload) == _SERVICE_RELAY.size:
+            cmd, target, hop_limit = _SERVICE_RELAY.unpack(payload)
+            if hop_limit == 0:
+                return "hop limit 0 in a relayable frame"
+        else:
+            cmd, target = _SERVICE.unpack(payload)
         if cmd not in Command._value2member_map_:
             return f"unknown command {cmd}"
-        return Service(sender_id, message_id, timestamp_s, Command(cmd), target)
+        if hops > hop_limit:
+            return f"hop count {hops} above the hop limit {hop_limit}"
+        return Service(sender_id, message_id, timestamp_s, Command(cmd), target, hop_limit, hops)
     (lat, lon, alt, vn, ve, vd, an, ae, ad, glat, glon, flags, flock, hacc, state) = _FLOCAM.unpack(
         payload
     )
@@ -502,20 +558,24 @@ def _open_frame(keyring: Keyring, frame: bytes) -> tuple[Message, MsgType, int] 
         return Rejected("bad_type", sender, f"type {type_byte}")
     mtype = MsgType(type_byte)
     expected = FRAME_BYTES[mtype]
+    hops = 0
     if n < expected:
         return Rejected("truncated", sender, f"{n} bytes, {mtype.name} needs {expected}")
-    if n > expected:
+    if mtype is MsgType.SERVICE and n == SERVICE_RELAY_FRAME_BYTES:
+        expected = n - 1  # the hop count after the tag is not authenticated
+        hops = frame[-1]
+    elif n > expected:
         return Rejected("bad_length", sender, f"{n} bytes, {mtype.name} has {expected}")
     key = keyring.key(key_id)
     if key is None:
         return Rejected("unknown_key", sender, f"key id {key_id}")
     body = frame[: expected - TAG_BYTES]
-    if not hmac.compare_digest(_tag(key, body), frame[expected - TAG_BYTES :]):
+    if not hmac.compare_digest(_tag(key, body), frame[expected - TAG_BYTES : expected]):
         return Rejected("bad_tag", sender)
     ts_units = int.from_bytes(ts_raw, "little")
     timestamp_s = EPOCH_UNIX_S + ts_units / TIMESTAMP_UNITS_PER_S
     try:
-        decoded = _decode_payload(mtype, sender, message_id, timestamp_s, body[HEADER_BYTES:])
+        decoded = _decode_payload(mtype, sender, message_id, timestamp_s, body[HEADER_BYTES:], hops)
     except ValueError as exc:  # a value the dataclass refuses, e.g. altitude −2^31 cm
         decoded = str(exc)
     if isinstance(decoded, str):

@@ -14,6 +14,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import math
+import random
 import time
 from collections.abc import Awaitable, Callable, Coroutine
 from dataclasses import dataclass, field
@@ -29,6 +30,7 @@ from swarm_agent.radios.base import Radio, RadioError
 from swarm_agent.runtime.base_station import BASE_STATION_ID
 from swarm_agent.runtime.config import AgentConfig
 from swarm_agent.runtime.logs import AgentLog, JsonlSink
+from swarm_agent.runtime.relay import CommandRelay
 from swarm_agent.vehicles.base import Telemetry, Vehicle, VehicleError
 
 T = TypeVar("T")
@@ -87,6 +89,13 @@ class Agent:
         self.mission = Mission(goals=config.goals_ne)
         self.table = NeighbourTable()
         self.verifier = msg.FrameVerifier(keyring)
+        # Relay delays; seeded again with the wall clock in ``run`` (reproducible in the
+        # simulator, whose wall clock starts the same in every run).
+        self.relay = CommandRelay(
+            radio,
+            random.Random(config.uav_id),
+            on_error=lambda e: self.log.warning("relay_send_failed", error=e),
+        )
         self.telem: Telemetry | None = None
         self.decision: Decision | None = None
         self.setpoint_ned: Vec3 | None = None
@@ -210,6 +219,7 @@ class Agent:
     async def run(self) -> AgentResult:
         self._loop = asyncio.get_running_loop()
         self._changed = asyncio.Event()
+        self.relay.rng.seed(self.cfg.uav_id * 1_000_003 + int(self.wall() * 1000))
         if self._log_arg is None and self.cfg.logging.dir is not None:
             sink = JsonlSink(
                 self.cfg.logging.dir / f"uav{self.cfg.uav_id}.jsonl",
@@ -238,6 +248,7 @@ class Agent:
                 self._spawn(tg, "supervisor", self._supervisor)
                 tg.create_task(self._sequencer(tg), name="mission")
         finally:
+            self.relay.cancel()
             with contextlib.suppress(Exception):
                 await self.radio.close()
             with contextlib.suppress(Exception):
@@ -273,6 +284,7 @@ class Agent:
             "radio_dropped": dict(st.dropped_by_reason),
             "rejected": dict(self.verifier.counts),
             "neighbour_duplicates": self.table.duplicates,
+            "relayed": self.relay.relayed,
             "accepted": dict(self.counters),
         }
 
@@ -507,6 +519,7 @@ class Agent:
             if self.table.update(st, now):
                 self.count("flocam")
         elif isinstance(m, msg.Service):
+            self.relay.offer(frame, m)  # accepted, so authentic and new: pass it on once
             if m.target_id not in (0, self.cfg.uav_id):
                 return
             self.count("service")

@@ -15,6 +15,8 @@ from swarm_agent.radios.base import Radio
 
 #: Sender id the base station uses (UAV ids start at 1).
 BASE_STATION_ID = 0
+#: How many times agents may relay a command (the signed hop limit; 0: not relayed).
+DEFAULT_HOP_LIMIT = 8
 
 
 @dataclass
@@ -39,8 +41,16 @@ class BaseStation:
     """Sends service commands and listens to FLOCAM states."""
 
     def __init__(
-        self, radio: Radio, keyring: msg.Keyring, *, wall: Callable[[], float] = time.time
+        self,
+        radio: Radio,
+        keyring: msg.Keyring,
+        *,
+        wall: Callable[[], float] = time.time,
+        hop_limit: int = DEFAULT_HOP_LIMIT,
     ):
+        if not (isinstance(hop_limit, int) and 0 <= hop_limit <= 255):
+            raise ValueError(f"hop_limit must be an integer 0…255, got {hop_limit!r}")
+        self.hop_limit = hop_limit
         self.radio = radio
         self.keyring = keyring
         self.wall = wall
@@ -68,6 +78,7 @@ class BaseStation:
                 timestamp_s=self._last_ts,
                 command=command,
                 target_id=target_id,
+                hop_limit=self.hop_limit,
             ),
             self.keyring,
         )

@@ -8,6 +8,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import hashlib
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -55,9 +56,18 @@ def _origin(scenario: Scenario) -> Origin:
 
 
 async def simulate(
-    scenario: Scenario, seed: int, *, log_dir: Path | None = None, sample_hz: float = 10.0
+    scenario: Scenario,
+    seed: int,
+    *,
+    log_dir: Path | None = None,
+    sample_hz: float = 10.0,
+    base_commands: Sequence[tuple[float, msg.Command]] = (),
 ) -> SimRun:
-    """Fly ``scenario`` once; must run on an event loop (virtual or real time)."""
+    """Fly ``scenario`` once; must run on an event loop (virtual or real time).
+
+    ``base_commands``: (seconds after the mission start, command) pairs the simulated
+    base station broadcasts (to all, once each, as ``swarm-agent base`` does three
+    times), e.g. ``[(20.0, Command.LAND)]``."""
     loop = asyncio.get_running_loop()
     origin = _origin(scenario)
     uavs = scenario.uavs
@@ -155,8 +165,18 @@ async def simulate(
                 await base.radio.send(base.service_frame(msg.Command.START))
             await asyncio.sleep(0.5)
 
+    async def commander() -> None:
+        """The scripted commands, timed from the first UAV's START."""
+        while not any(a.mission.state is MissionState.FLYING for a in agents):  # noqa: ASYNC110
+            await asyncio.sleep(0.1)
+        t0 = loop.time()
+        for at_s, command in sorted(base_commands, key=lambda c: c[0]):
+            await asyncio.sleep(max(0.0, t0 + at_s - loop.time()))
+            await base.radio.send(base.service_frame(command))
+
     async with asyncio.TaskGroup() as tg:
         world_task = tg.create_task(world.run(), name="world")
+        command_task = tg.create_task(commander(), name="base-commands") if base_commands else None
         tasks = [tg.create_task(a.run(), name=f"agent{a.cfg.uav_id}") for a in agents]
         start_task = tg.create_task(starter(), name="base-start")
         fault_task = tg.create_task(faults.run(agents), name="faults")
@@ -172,6 +192,8 @@ async def simulate(
                 t.cancel()
         await faults.settle(SHUTDOWN_GRACE_S)
         start_task.cancel()
+        if command_task is not None:
+            command_task.cancel()
         fault_task.cancel()
         world_task.cancel()
     with contextlib.suppress(Exception):
@@ -199,6 +221,7 @@ async def simulate(
         "delivered": world.medium_stats.delivered,
         "lost": world.medium_stats.lost,
         "rejected": _sum_counts(r.radio_stats.get("rejected", {}) for r in results),
+        "relayed": sum(int(r.radio_stats.get("relayed", 0)) for r in results),
     }
     if scenario.fault:
         metrics["faults"] = faults.report(traj, uav_specs, outcomes)

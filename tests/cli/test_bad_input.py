@@ -181,6 +181,11 @@ CASES: list[tuple[list[str], str, list[str]]] = [
         "--repeat must be >= 1",
         [],
     ),
+    (
+        ["base", "land", "--radio", "udp-broadcast://:47000", "--key", "good.key", "--hops", "300"],
+        "--hops must be 0..255",
+        [],
+    ),
     (["fleet", "check", "missing.toml"], "missing.toml: no such file", []),
     (["fleet", "check", "adir"], "adir: is a directory", []),
     (["fleet", "check", "bad.toml"], "invalid TOML", []),

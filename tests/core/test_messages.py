@@ -444,3 +444,53 @@ def test_keyfile_single_key_needs_no_send_line() -> None:
 def test_parse_keyfile_errors_name_the_problem(text: str, error: str) -> None:
     with pytest.raises(ValueError, match=error):
         parse_keyfile(text)
+
+
+# --- the relayable SERVICE frame (command relay) ----------------------------------
+
+
+def test_relayable_service_layout_round_trip_and_relay_copy() -> None:
+    svc = service(command=Command.LAND, target_id=12, hop_limit=3)
+    frame = encode(svc, RING)
+    assert len(frame) == m.SERVICE_RELAY_FRAME_BYTES == 33 <= MAX_FRAME_BYTES
+    assert frame[16:20] == struct.pack("<BHB", Command.LAND, 12, 3)  # the signed payload
+    assert frame[-1] == 0  # the hop count, after the tag
+    assert frame[20:32] == hmac.new(K1, frame[:20], hashlib.sha256).digest()[:TAG_BYTES]
+    out = fresh_accept(frame)
+    assert out == svc and isinstance(out, Service) and out.relayable
+    copies = [frame]
+    while (c := m.relay_copy(copies[-1], fresh_accept(copies[-1]))) is not None:  # type: ignore[arg-type]
+        assert c[:-1] == frame[:-1]  # the original bytes: the base station's tag holds
+        copies.append(c)
+    assert [c[-1] for c in copies] == [0, 1, 2, 3]  # relayed three times, no more
+    last = fresh_accept(copies[-1])
+    assert isinstance(last, Service) and last.hops == 3 and not last.relayable
+    # The 31-byte frame (hop limit 0) is accepted as before and never relayed.
+    legacy = encode(service(), RING)
+    assert len(legacy) == 31
+    got = fresh_accept(legacy)
+    assert isinstance(got, Service) and got.hop_limit == 0
+    assert m.relay_copy(legacy, got) is None
+
+
+def test_relayable_service_bad_hop_fields_are_refused() -> None:
+    frame = encode(service(hop_limit=2), RING)
+    assert fresh_accept(frame[:-1] + b"\x03") == Rejected(
+        "bad_value", 0, "hop count 3 above the hop limit 2"
+    )
+    # The hop limit is signed: changing it breaks the tag.
+    altered = bytearray(frame)
+    altered[19] = 200
+    assert isinstance(r := fresh_accept(bytes(altered)), Rejected) and r.reason == "bad_tag"
+    # A validly tagged relayable frame with a hop limit of 0 is malformed.
+    body = frame[:19] + b"\x00"
+    zero = fresh_accept(retag(body) + b"\x00")
+    assert isinstance(zero, Rejected) and zero.reason == "bad_value"
+    # 32 bytes is neither the 31-byte nor the 33-byte frame.
+    assert isinstance(r := fresh_accept(encode(service(), RING) + b"\x00"), Rejected)
+    assert r.reason == "bad_length"
+    assert isinstance(r := fresh_accept(frame + b"\x00"), Rejected) and r.reason == "bad_length"
+    with pytest.raises(ValueError, match="hops"):
+        service(hop_limit=1, hops=2)
+    with pytest.raises(ValueError, match="hop_limit"):
+        service(hop_limit=256)
