@@ -397,6 +397,9 @@ class SafetySection(ConfigModel):
     """Battery remaining below which the UAV lands, percent."""
     telemetry_stale_s: Annotated[Number, Field(gt=0)] = 1.0
     """Telemetry older than this counts as a lost flight-controller link, s."""
+    link_grace_s: Annotated[Number, Field(gt=0)] = 1.0
+    """A flight-controller link silent (no position) this long is lost (ALARM); a
+    shorter gap is ridden out and logged, s."""
     lost_link_action: Literal["land", "hold"] = "land"
     """What to do when the radio stops working: land, or hold position."""
     land_on_shutdown: Flag = True

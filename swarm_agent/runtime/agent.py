@@ -44,6 +44,9 @@ CLOCK_CHECK_MIN_REJECTED = 3
 CLOCK_CHECK_PERIOD_S = 1.0
 #: The supervisor's tick, s.
 SUPERVISOR_PERIOD_S = 0.1
+#: A flight-controller silence longer than this, ridden out within the grace, is logged
+#: as a link gap when the link comes back, s (telemetry normally arrives at 10 Hz).
+LINK_GAP_LOG_S = 0.3
 
 
 class _Alarm(Exception):
@@ -616,6 +619,7 @@ class Agent:
         S, lim = MissionState, self.cfg.safety
         clock_window: list[tuple[float, int, int]] = []
         next_clock_check = -math.inf
+        gap_s = 0.0  # the longest silence of the flight controller in the current gap
         while True:
             await asyncio.sleep(SUPERVISOR_PERIOD_S)
             state = self.mission.state
@@ -636,8 +640,20 @@ class Agent:
             t = self.telem
             if t is None:
                 continue
+            silent = t.link_silent_s + (now - t.time_s)
+            if silent > LINK_GAP_LOG_S:
+                gap_s = max(gap_s, silent)
+            elif gap_s:
+                self.count("link_gaps")
+                self.log.warning("vehicle_link_gap", gap_s=round(gap_s, 3), resumed=True)
+                gap_s = 0.0
             if not t.link_ok:
                 self.alarm("vehicle link lost")
+            elif t.link_silent_s > lim.link_grace_s:
+                self.alarm(
+                    f"vehicle link lost (no position for {t.link_silent_s:.2f} s > "
+                    f"link_grace_s {lim.link_grace_s:g} s)"
+                )
             elif now - t.time_s > lim.telemetry_stale_s:
                 self.alarm(f"telemetry stale ({now - t.time_s:.2f} s)")
             elif state in (S.FLYING, S.AT_START) and t.battery_pct < lim.battery_floor_pct:

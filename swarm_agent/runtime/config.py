@@ -27,6 +27,9 @@ class SafetyLimits:
     battery_floor_pct: float = 20.0
     telemetry_stale_s: float = 1.0
     """ALARM when the newest telemetry is older than this."""
+    link_grace_s: float = 1.0
+    """A flight-controller link silent this long (no position) is lost: ALARM; a shorter
+    gap is ridden out (the mission goes on; the gap is logged)."""
     lost_link_action: Literal["land", "hold"] = "land"
     ready_timeout_s: float = 60.0
     """How long to wait for the vehicle to be ready (position, home)."""
@@ -94,6 +97,7 @@ def agent_config_from_profile(profile: Profile) -> AgentConfig:
             max_altitude_m=float(s.max_altitude_m),
             battery_floor_pct=float(s.battery_floor_pct),
             telemetry_stale_s=float(s.telemetry_stale_s),
+            link_grace_s=float(s.link_grace_s),
             lost_link_action=s.lost_link_action,
             ready_timeout_s=float(s.ready_timeout_s),
             alarm_beacon_s=float(s.alarm_beacon_s),

@@ -37,6 +37,9 @@ class Telemetry:
     """"OFFBOARD", "HOLD", "TAKEOFF", "LAND", "MANUAL", ... (PX4-style names)."""
     link_ok: bool
     """False when the link to the flight controller is known to be lost."""
+    link_silent_s: float = 0.0
+    """How long the flight controller has been silent (no position) when the snapshot
+    was taken, s; 0 where the vehicle cannot tell (the simulator's link is up or down)."""
 
 
 @runtime_checkable

@@ -441,6 +441,7 @@ class MavsdkVehicle:
             battery_pct=s.battery_pct,
             flight_mode=s.flight_mode,
             link_ok=self.link_ok(),
+            link_silent_s=max(0.0, self._now() - s.position_rx_s),
         )
 
     async def telemetry(self) -> AsyncIterator[Telemetry]:

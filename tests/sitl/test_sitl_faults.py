@@ -6,6 +6,8 @@ its mission without coming near."""
 from __future__ import annotations
 
 import asyncio
+import json
+import signal
 from pathlib import Path
 from typing import Any
 
@@ -142,3 +144,41 @@ async def test_killed_agent_leaves_its_uav_holding_and_the_other_flies_on(
         assert np.ptp(hold[stopped[0] :, 0]) < 1.0
         assert (traj.down_m[held, 0] < -3.0).all()  # still in the air: it holds
     assert min_true_distance(traj) >= SAFETY_M
+
+
+@pytest.mark.sitl
+async def test_a_short_link_gap_is_ridden_out_and_a_long_one_is_an_alarm(tmp_path: Path) -> None:
+    """The built-in autopilot process stopped (SIGSTOP) and continued (SIGCONT): a gap
+    shorter than ``safety.link_grace_s`` (1 s) is logged and the mission goes on; a
+    longer one is a lost link (ALARM), about the grace after the autopilot fell silent."""
+    loop = asyncio.get_running_loop()
+    async with harness("sim", tmp_path) as h:
+        await h.launch()
+        await h.start_mission()
+
+        def under_way() -> bool:
+            p = h.position(1)
+            return p is not None and p[0] > 2.0 and flying(h, 1) and flying(h, 2)
+
+        assert await h.wait_for(under_way, 30.0), h.states()
+        h.kill_autopilot(1, signal.SIGSTOP)
+        await asyncio.sleep(0.5)
+        h.kill_autopilot(1, signal.SIGCONT)
+        await asyncio.sleep(3.0)
+        assert flying(h, 1), h.states()  # resumed: still on its mission
+        stopped_s = loop.time()
+        h.kill_autopilot(1, signal.SIGSTOP)
+        assert await h.wait_for(lambda: h.states()[1] == "ALARM", 10.0), h.states()
+        h.kill_autopilot(1, signal.SIGCONT)  # so that it can land
+        alarm_s = next(t for t, s in h.slot(1).agent_track.transitions if s == "ALARM")
+        reason = h.slot(1).agent_track.alarm_reason or ""
+        run = await h.finish()
+    assert "link_grace_s" in reason, reason
+    # The agent's loop clock is the same monotonic clock as ours.
+    assert 0.9 <= alarm_s - stopped_s <= 2.0, alarm_s - stopped_s
+    records = [json.loads(x) for x in (tmp_path / "logs" / "uav1.jsonl").read_text().splitlines()]
+    gaps = [r["gap_s"] for r in records if r.get("event") == "vehicle_link_gap"]
+    assert gaps and 0.4 <= gaps[0] <= 1.0, gaps
+    m = run.metrics
+    assert m["final_states"]["2"] == "DONE"
+    assert min_true_distance(run.trajectory) >= SAFETY_M
