@@ -72,6 +72,9 @@ async def _fly(cfg: AgentConfig, vehicle: Vehicle, radio: Radio, keyring: Keyrin
     from swarm_agent.runtime.agent import Agent
 
     agent = Agent(cfg, vehicle, radio, keyring, wall=time.time)
+    plan = getattr(radio, "plan", None)  # a radio URL with fault options
+    if plan is not None:
+        plan.attach([agent])  # their at_s counts from this agent's mission start
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(sig, agent.request_shutdown, f"signal {sig.name}")

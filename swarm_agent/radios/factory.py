@@ -9,14 +9,24 @@
 - ``xbee:///dev/ttyUSB0?baud=115200`` — handled by ``radios.xbee`` (imported lazily
   so that other radios do not need digi-xbee).
 
+Fault modes by URL, for trying a real agent on a bad link (as crazyflie-lib-python's
+``?loss=`` URIs): any radio URL may add ``fault=KIND:KEY=VALUE,...;KIND:...`` (the fault
+kinds of ``[[fault]]`` tables that act on a radio: loss, burst, latency, duplicate,
+reorder, silent) and ``fault_seed=N``; the UDP and XBee URLs also take the shorthands
+``loss=P`` (uniform receive loss) and ``latency=S[&jitter=S]`` (receive delay), e.g.
+``udp-broadcast://:47000?loss=0.3&latency=0.5``. (On ``mem://`` URLs ``loss`` and
+``latency`` stay the medium's own.) The radio is then wrapped in the simulator's
+``FaultyRadio`` (``sim.faults.url_fault_radio``, imported only then).
+
 ``open_radio`` only constructs the radio; ``await radio.open()`` opens it.
-May import ``radios`` modules and the standard library.
+May import ``radios`` modules and the standard library (and ``sim.faults`` lazily, for
+a URL that names faults).
 """
 
 from __future__ import annotations
 
 import importlib
-from urllib.parse import SplitResult, parse_qsl, urlsplit
+from urllib.parse import SplitResult, parse_qsl, urlencode, urlsplit, urlunsplit
 
 from swarm_agent.radios.base import Radio, RadioError
 from swarm_agent.radios.mem import MemoryMedium, MemoryRadio
@@ -28,6 +38,49 @@ from swarm_agent.radios.udp import (
 )
 
 SCHEMES = ("mem", "udp-broadcast", "udp-multicast", "xbee")
+#: Query options that name faults rather than configure the radio.
+FAULT_OPTIONS = ("fault", "fault_seed", "loss", "latency", "jitter")
+
+
+def split_fault_options(url: str) -> tuple[str, str, int]:
+    """``(url without the fault options, fault text, fault seed)``; fault text ``""``
+    when the URL names none. ``ValueError`` on a malformed or contradictory option."""
+    parts = urlsplit(url)
+    if not parts.query:
+        return url, "", 0
+    try:
+        pairs = parse_qsl(parts.query, keep_blank_values=True, strict_parsing=True)
+    except ValueError:
+        raise ValueError(f"radio URL {url!r}: malformed query {parts.query!r}") from None
+    ours = ("fault", "fault_seed") if parts.scheme == "mem" else FAULT_OPTIONS
+    opts: dict[str, str] = {}
+    rest: list[tuple[str, str]] = []
+    for k, v in pairs:
+        if k not in ours:
+            rest.append((k, v))
+        elif k in opts:
+            raise ValueError(f"radio URL {url!r}: option {k!r} given twice")
+        else:
+            opts[k] = v
+    if not opts:
+        return url, "", 0
+    faults: list[str] = []
+    if "loss" in opts:
+        faults.append(f"loss:p={opts['loss']}")
+    if "latency" in opts:
+        jitter = opts.get("jitter", "0")
+        faults.append(f"latency:mean_s={opts['latency']},jitter_s={jitter}")
+    elif "jitter" in opts:
+        raise ValueError(f"radio URL {url!r}: jitter= needs latency= (e.g. latency=0.5&jitter=0.2)")
+    if opts.get("fault"):
+        faults.append(opts["fault"])
+    elif "fault" in opts:
+        raise ValueError(f"radio URL {url!r}: fault= is empty (e.g. fault=loss:p=0.3)")
+    seed = _int(url, "fault_seed", opts.get("fault_seed", "0"))
+    if not faults:
+        raise ValueError(f"radio URL {url!r}: fault_seed= without any fault")
+    clean = urlunsplit(parts._replace(query=urlencode(rest, safe="/:,")))
+    return clean, ";".join(faults), seed
 
 
 def _query(url: str, parts: SplitResult, allowed: tuple[str, ...]) -> dict[str, str]:
@@ -76,7 +129,20 @@ def _host_port(url: str, parts: SplitResult, default_host: str | None) -> tuple[
 def open_radio(
     url: str, *, node_id: int, mem_media: dict[str, MemoryMedium] | None = None
 ) -> Radio:
-    """The radio ``url`` names (not yet opened). Bad URL → ValueError saying what is wrong."""
+    """The radio ``url`` names (not yet opened), behind the faults its query names, if
+    any. Bad URL → ValueError saying what is wrong."""
+    inner_url, faults, seed = split_fault_options(url)
+    radio = _open_radio(inner_url, node_id=node_id, mem_media=mem_media)
+    if not faults:
+        return radio
+    from swarm_agent.sim.faults import url_fault_radio
+
+    return url_fault_radio(radio, faults, node_id=node_id, seed=seed, source=f"radio URL {url!r}")
+
+
+def _open_radio(
+    url: str, *, node_id: int, mem_media: dict[str, MemoryMedium] | None = None
+) -> Radio:
     parts = urlsplit(url)
     scheme = parts.scheme
     if scheme not in SCHEMES:

@@ -22,10 +22,12 @@ change the draws of the world. ``FaultPlan.report()`` (``metrics.json`` key
 ``faults``) says what was injected and how the agents reacted (ALARM, landing,
 neighbour expiries), in loop time like ``trajectory.csv``.
 
-For real radios (``swarm-agent run``), ``parse_fault_option`` reads the compact form
-``loss:p=0.3;latency:mean_s=0.5,jitter_s=0.2`` (a URI option value) into the same
-specs. May import numpy, the standard library, ``swarm_agent.config``,
-``swarm_agent.core``, the radio and vehicle interfaces and ``swarm_agent.sim``.
+For real radios (``swarm-agent run``, ``swarm-agent base``), ``parse_fault_option``
+reads the compact form ``loss:p=0.3;latency:mean_s=0.5,jitter_s=0.2`` (the value of a
+radio URL's ``fault=`` option, see ``radios.factory``) into the same specs, and
+``url_fault_radio`` puts a radio behind them. May import numpy, the standard library,
+``swarm_agent.config``, ``swarm_agent.core``, the radio and vehicle interfaces and
+``swarm_agent.sim``.
 """
 
 from __future__ import annotations
@@ -83,6 +85,7 @@ __all__ = [
     "airborne_mask",
     "charge_time",
     "parse_fault_option",
+    "url_fault_radio",
 ]
 
 #: Seed-sequence tag of the fault streams (keeps them apart from the world's).
@@ -94,6 +97,7 @@ MONITOR_PERIOD_S = 0.05
 
 _RADIO_KINDS = (FaultLoss, FaultBurst, FaultLatency, FaultDuplicate, FaultReorder, FaultSilent)
 _VEHICLE_KINDS = (FaultGpsGlitch, FaultStaleTelemetry, FaultTaskRaise)
+_RADIO_KIND_NAMES = frozenset(("loss", "burst", "latency", "duplicate", "reorder", "silent"))
 
 
 class InjectedFault(RuntimeError):
@@ -709,9 +713,12 @@ def _option_value(text: str) -> Any:
     return text.strip()
 
 
-def parse_fault_option(text: str, source: str = "fault option") -> list[FaultSpec]:
+def parse_fault_option(
+    text: str, source: str = "fault option", *, uav: int | None = None
+) -> list[FaultSpec]:
     """``KIND:KEY=VALUE,KEY=VALUE;KIND:...`` (e.g. a radio URL's ``fault=`` value) →
-    fault specs; ``ValueError`` naming the fault and the field on bad input."""
+    fault specs; ``ValueError`` naming the fault and the field on bad input. ``uav``:
+    the UAV the option belongs to, the default of the radio faults' ``uav`` field."""
     specs: list[FaultSpec] = []
     for n, part in enumerate(p for p in text.split(";") if p.strip()):
         kind, _, rest = part.partition(":")
@@ -722,6 +729,8 @@ def parse_fault_option(text: str, source: str = "fault option") -> list[FaultSpe
                 f"(one of {', '.join(FAULT_KINDS)})"
             )
         table: dict[str, Any] = {"kind": kind}
+        if uav is not None and kind in _RADIO_KIND_NAMES:
+            table["uav"] = uav
         for item in (i for i in rest.split(",") if i.strip()):
             key, eq, value = item.partition("=")
             if not eq or not key.strip():
@@ -737,3 +746,30 @@ def parse_fault_option(text: str, source: str = "fault option") -> list[FaultSpe
             ]
             raise ValueError("\n".join(lines)) from None
     return specs
+
+
+def url_fault_radio(
+    inner: Radio, text: str, *, node_id: int, seed: int = 0, source: str = "radio URL"
+) -> FaultyRadio:
+    """``inner`` behind the radio faults of a URL's ``fault=`` text (``parse_fault_option``
+    form; only the radio kinds: loss, burst, latency, duplicate, reorder, silent).
+
+    Receive faults act on what this node hears, ``silent`` on what it sends; ``at_s``
+    counts from the mission start of the agents attached to ``radio.plan`` (``attach``;
+    a fault with ``at_s`` on a radio no agent uses never starts), others from the start.
+    The random draws come from ``seed``. ``ValueError`` names a bad or unsupported fault.
+    """
+    specs = parse_fault_option(text, source, uav=node_id if node_id >= 1 else None)
+    for n, spec in enumerate(specs):
+        if spec.kind not in _RADIO_KIND_NAMES:
+            raise ValueError(
+                f"{source}: fault[{n}].kind: {spec.kind!r} is not a radio fault (on a radio "
+                f"URL: {', '.join(sorted(_RADIO_KIND_NAMES))})"
+            )
+    if not specs:
+        raise ValueError(f"{source}: fault= names no fault")
+    plan = FaultPlan(specs, seed)
+    radio = plan.radio(node_id, inner)
+    if not isinstance(radio, FaultyRadio):  # every fault was for another UAV's receiver
+        raise ValueError(f"{source}: no fault applies to node {node_id} (check their uav=)")
+    return radio

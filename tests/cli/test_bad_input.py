@@ -186,6 +186,18 @@ CASES: list[tuple[list[str], str, list[str]]] = [
         "--hops must be 0..255",
         [],
     ),
+    (
+        [
+            "base",
+            "land",
+            "--radio",
+            "udp-broadcast://:47000?fault=starve:block_s=1,every_s=2",
+            "--key",
+            "good.key",
+        ],
+        "'starve' is not a radio fault",
+        [],
+    ),
     (["fleet", "check", "missing.toml"], "missing.toml: no such file", []),
     (["fleet", "check", "adir"], "adir: is a directory", []),
     (["fleet", "check", "bad.toml"], "invalid TOML", []),
