@@ -420,9 +420,9 @@ class SafetySection(ConfigModel):
 
     ready_timeout_s: Annotated[Number, Field(gt=0)] = 60.0
     """How long to wait for the vehicle to be ready (GPS fix, home) before giving up, s."""
-    alarm_beacon_s: Annotated[Number, Field(ge=0)] = 30.0
-    """After an ALARM, keep broadcasting the last known position this long, unless the
-    UAV is known to be on the ground (0: stop at once)."""
+    alarm_beacon_s: Annotated[Number, Field(ge=0)] | None = None
+    """After an ALARM, keep broadcasting the last known position until the UAV is known
+    to be on the ground — at most this long, s, if set (0: stop at once)."""
 
 
 class LoggingSection(ConfigModel):

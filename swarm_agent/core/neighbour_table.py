@@ -5,11 +5,14 @@ the planner uses. Pure (``now`` is passed in). Imports ``core`` only.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
+import math
 from collections.abc import Iterator
 
 from swarm_agent.core.geo import Origin
 from swarm_agent.core.messages import Flocam
+from swarm_agent.core.mission import MissionState
 from swarm_agent.core.neighbours import (
     NeighbourEstimate,
     NeighbourState,
@@ -17,6 +20,15 @@ from swarm_agent.core.neighbours import (
     Vec3,
     estimate,
 )
+
+#: Mission states in which a neighbour that falls silent is kept (it may be in the air):
+#: ``expire``'s ``hold_s`` applies to them, ``ttl_s`` to the others.
+HOLD_STATES = frozenset(
+    int(s)
+    for s in (MissionState.AT_START, MissionState.FLYING, MissionState.AT_GOAL, MissionState.ALARM)
+)
+#: The nearest a widened estimate is put (keeps the offset's direction defined), m.
+MIN_WIDENED_DISTANCE_M = 0.1
 
 _SERIAL_BITS = 32
 _HALF = 1 << (_SERIAL_BITS - 1)
@@ -69,9 +81,19 @@ class NeighbourTable:
         self.counts["accepted"] += 1
         return True
 
-    def expire(self, now: float, ttl_s: float) -> list[int]:
-        """Remove neighbours not heard from for longer than ``ttl_s``; their ids, sorted."""
-        gone = sorted(i for i, t in self._heard_s.items() if now - t > ttl_s)
+    def expire(self, now: float, ttl_s: float, *, hold_s: float | None = None) -> list[int]:
+        """Remove neighbours not heard from for longer than ``ttl_s``; their ids, sorted.
+
+        ``hold_s`` (≥ ``ttl_s``): how long a neighbour whose last message said it was in
+        the air (``HOLD_STATES``) is kept instead — a transmitter that fell silent does not
+        make its UAV vanish; ``estimates`` widens it meanwhile."""
+        hold = ttl_s if hold_s is None else max(ttl_s, hold_s)
+        rows = self._rows
+        gone = sorted(
+            i
+            for i, t in self._heard_s.items()
+            if now - t > (hold if rows[i].mission_state in HOLD_STATES else ttl_s)
+        )
         for i in gone:
             del self._rows[i]
             del self._heard_s[i]
@@ -95,9 +117,59 @@ class NeighbourTable:
         """The rows, by neighbour id."""
         return iter([self._rows[i] for i in sorted(self._rows)])
 
-    def estimates(self, own: OwnState, now: float, comm_period_s: float) -> list[NeighbourEstimate]:
-        """Every neighbour (except ``own.id``) dead-reckoned to its next message, by id."""
-        return [estimate(own, n, now, comm_period_s) for n in self if n.id != own.id]
+    def estimates(
+        self,
+        own: OwnState,
+        now: float,
+        comm_period_s: float,
+        *,
+        nominal_hacc_m: float | None = None,
+        silent_growth_mps: float = 0.0,
+    ) -> list[NeighbourEstimate]:
+        """Every neighbour (except ``own.id``) dead-reckoned to its next message, by id.
+
+        Each is then *widened* by its uncertainty beyond what the reaction distance
+        already budgets for (``uncertainty_m``): the planner sees it at the near edge of
+        that disc, i.e. as if the safety distance were larger by it."""
+        out = []
+        for n in self:
+            if n.id == own.id:
+                continue
+            e = estimate(own, n, now, comm_period_s)
+            u = uncertainty_m(n, now, comm_period_s, nominal_hacc_m, silent_growth_mps)
+            out.append(widened(e, u) if u > 0.0 else e)
+        return out
+
+
+def uncertainty_m(
+    n: NeighbourState,
+    now: float,
+    comm_period_s: float,
+    nominal_hacc_m: float | None,
+    silent_growth_mps: float,
+) -> float:
+    """How much farther from its estimate a neighbour may be than the reaction distance
+    allows for: the GPS accuracy it reports above ``nominal_hacc_m`` (a UAV in ALARM
+    reports how far it may have drifted), plus ``silent_growth_mps`` for every second it
+    has been silent beyond one comm period (a message or more missed)."""
+    u = 0.0
+    if nominal_hacc_m is not None and math.isfinite(n.gps_hacc_m):
+        u += max(0.0, n.gps_hacc_m - nominal_hacc_m)
+    silent = now - n.received_s - comm_period_s
+    if silent > 0.0:
+        u += silent_growth_mps * silent
+    return u
+
+
+def widened(e: NeighbourEstimate, u: float) -> NeighbourEstimate:
+    """``e`` moved ``u`` metres nearer along the line to me (not nearer than
+    ``MIN_WIDENED_DISTANCE_M``): the near edge of its uncertainty disc."""
+    d = e.distance_m
+    if d <= 0.0:
+        return e
+    nd = max(d - u, min(d, MIN_WIDENED_DISTANCE_M))
+    k = nd / d
+    return dataclasses.replace(e, offset_ne=(e.offset_ne[0] * k, e.offset_ne[1] * k), distance_m=nd)
 
 
 def neighbour_state_from_flocam(

@@ -47,6 +47,18 @@ SUPERVISOR_PERIOD_S = 0.1
 #: A flight-controller silence longer than this, ridden out within the grace, is logged
 #: as a link gap when the link comes back, s (telemetry normally arrives at 10 Hz).
 LINK_GAP_LOG_S = 0.3
+#: A neighbour that falls silent while in the air is kept (dead-reckoned, widened) this
+#: many comm periods after its last message, instead of the ttl (SPEC: 3 periods).
+SILENT_HOLD_PERIODS = 10.0
+#: How fast a silent neighbour's uncertainty grows, as a share of this UAV's max speed
+#: per second of silence beyond one comm period (``NeighbourTable.estimates``).
+SILENT_GROWTH_SHARE = 0.5
+#: How fast the reported position accuracy of a UAV in ALARM that lost its flight
+#: controller grows while it may still be hovering (GPS drift under a holding autopilot).
+ALARM_DRIFT_MPS = 0.1
+#: Whether a neighbour reporting a worse GPS accuracy than this UAV's nominal one (a UAV
+#: in ALARM reports how far it may have drifted) is widened by the difference.
+WIDEN_BY_ACCURACY = True
 
 
 class _Alarm(Exception):
@@ -402,8 +414,10 @@ class Agent:
 
     async def _alarm_beacon(self) -> None:
         """After an ALARM the UAV may still be in the air (a lost link with an autopilot
-        that holds): keep broadcasting its last known state — and receiving — until fresh
-        telemetry shows it on the ground, or for ``alarm_beacon_s``, so others can avoid it."""
+        that holds): keep broadcasting its last known state — with a growing uncertainty,
+        see ``_flocam`` — and receiving, for as long as it is known airborne (until fresh
+        telemetry shows it on the ground, the agent is shut down, or ``alarm_beacon_s``),
+        so others can avoid it."""
         loop_deadline = self.now() + self.cfg.safety.alarm_beacon_s
         while self.now() < loop_deadline and not self._shutdown_requested:
             t = self.telem
@@ -476,7 +490,10 @@ class Agent:
             # Last known position only: do not let others dead-reckon an old velocity,
             # and widen the reported accuracy by how far it may have gone since.
             velocity, accel = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
-            hacc = t.gps_hacc_m + self._drift_bound_m
+            # Growing while it may drift, up to twice the accuracy: a holding autopilot
+            # flies on its GPS estimate, whose error wanders within about 2σ.
+            drift = min(ALARM_DRIFT_MPS * max(0.0, age), 2.0 * t.gps_hacc_m)
+            hacc = t.gps_hacc_m + self._drift_bound_m + drift
         return msg.Flocam(
             sender_id=self.cfg.uav_id,
             message_id=self._next_id("flocam"),
@@ -537,7 +554,11 @@ class Agent:
     async def _expiry(self) -> None:
         while True:
             await asyncio.sleep(self.params.comm_period_s / 2)
-            gone = self.table.expire(self.now(), self.params.ttl_s)
+            gone = self.table.expire(
+                self.now(),
+                self.params.ttl_s,
+                hold_s=SILENT_HOLD_PERIODS * self.params.comm_period_s,
+            )
             if gone:
                 self.log.info("neighbours_expired", ids=gone)
 
@@ -565,7 +586,13 @@ class Agent:
             velocity_ne=(t.velocity_ned[0], t.velocity_ned[1]),
             flock=self.cfg.flock,
         )
-        estimates = self.table.estimates(own, now, self.params.comm_period_s)
+        estimates = self.table.estimates(
+            own,
+            now,
+            self.params.comm_period_s,
+            nominal_hacc_m=self.params.gps_hacc_m if WIDEN_BY_ACCURACY else None,
+            silent_growth_mps=SILENT_GROWTH_SHARE * self.params.max_speed_mps,
+        )
         d = decide(own, self.mission.current_goal, estimates, self.params, now)
         self.decision = d
         if self.cfg.logging.log_decisions and self.log.sink is not None:

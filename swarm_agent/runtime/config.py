@@ -3,6 +3,7 @@ or a simulator scenario)."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
@@ -35,9 +36,9 @@ class SafetyLimits:
     """How long to wait for the vehicle to be ready (position, home)."""
     command_timeout_s: float = 60.0
     """Take-off and landing must finish within this."""
-    alarm_beacon_s: float = 30.0
-    """After an ALARM, keep broadcasting the last known state this long unless fresh
-    telemetry shows the UAV on the ground (a lost link may leave it hovering)."""
+    alarm_beacon_s: float = math.inf
+    """After an ALARM, keep broadcasting the last known state until fresh telemetry shows
+    the UAV on the ground (a lost link may leave it hovering) — at most this long."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -100,7 +101,7 @@ def agent_config_from_profile(profile: Profile) -> AgentConfig:
             link_grace_s=float(s.link_grace_s),
             lost_link_action=s.lost_link_action,
             ready_timeout_s=float(s.ready_timeout_s),
-            alarm_beacon_s=float(s.alarm_beacon_s),
+            alarm_beacon_s=math.inf if s.alarm_beacon_s is None else float(s.alarm_beacon_s),
         ),
         logging=LogSettings(
             dir=Path(lg.dir), console=bool(lg.console), telemetry_hz=float(lg.telemetry_hz)

@@ -156,3 +156,46 @@ def test_state_from_flocam_in_another_origin() -> None:
     assert s.position_ne == pytest.approx((n, e), abs=1e-6) and s.down_m == pytest.approx(d)
     assert s.goal_ne is None
     assert math.hypot(*s.position_ne) > 100.0  # really in the other frame
+
+
+def test_a_silent_neighbour_in_the_air_is_held_and_widened_until_expiry() -> None:
+    from swarm_agent.core.mission import MissionState
+
+    t = NeighbourTable()
+    flying = int(MissionState.FLYING)
+    t.update(row(id=2, position_ne=(20.0, 0.0), mission_state=flying), 0.0)
+    t.update(row(id=3, position_ne=(-20.0, 0.0), mission_state=int(MissionState.LANDING)), 0.0)
+    own = OwnState(id=1, position_ne=(0.0, 0.0), velocity_ne=(0.0, 0.0))
+    kw = {"nominal_hacc_m": 1.0, "silent_growth_mps": 1.0}
+    # Heard within one comm period: as it is.
+    e2, e3 = t.estimates(own, 0.8, 1.0, **kw)
+    assert e2.distance_m == pytest.approx(20.0) and e3.distance_m == pytest.approx(20.0)
+    # Silent for 2.5 s beyond one period: 2.5 m nearer, along the same line.
+    e2, _ = t.estimates(own, 3.5, 1.0, **kw)
+    assert e2.distance_m == pytest.approx(17.5)
+    assert e2.offset_ne == pytest.approx((-17.5, 0.0))
+    # The landing one expires at the ttl; the flying one is held until hold_s.
+    assert t.expire(3.5, 3.0, hold_s=10.0) == [3]
+    assert t.expire(9.9, 3.0, hold_s=10.0) == []
+    (e2,) = t.estimates(own, 9.9, 1.0, **kw)
+    assert e2.distance_m == pytest.approx(20.0 - 8.9)
+    # Never nearer than MIN_WIDENED_DISTANCE_M, direction kept.
+    (e2,) = t.estimates(own, 9.9, 1.0, nominal_hacc_m=1.0, silent_growth_mps=10.0)
+    assert e2.distance_m == pytest.approx(0.1) and e2.offset_ne[0] < 0
+    assert t.expire(10.01, 3.0, hold_s=10.0) == [2]
+    # Without hold_s: the ttl for everyone, as before.
+    t.update(row(id=4, mission_state=flying), 0.0)
+    assert t.expire(3.01, 3.0) == [4]
+
+
+def test_reported_accuracy_beyond_the_nominal_widens_a_neighbour() -> None:
+    t = NeighbourTable()
+    t.update(row(id=2, position_ne=(12.0, 0.0), gps_hacc_m=4.5), 0.0)
+    own = OwnState(id=1, position_ne=(0.0, 0.0), velocity_ne=(0.0, 0.0))
+    (e,) = t.estimates(own, 0.5, 1.0, nominal_hacc_m=1.0)
+    assert e.distance_m == pytest.approx(12.0 - 3.5)
+    (e,) = t.estimates(own, 0.5, 1.0)  # no nominal: the reported accuracy is not used
+    assert e.distance_m == pytest.approx(12.0)
+    t.update(row(id=2, message_id=11, position_ne=(12.0, 0.0), gps_hacc_m=math.inf), 0.6)
+    (e,) = t.estimates(own, 0.7, 1.0, nominal_hacc_m=1.0)  # no fix reported: not widened
+    assert e.distance_m == pytest.approx(12.0)

@@ -7,6 +7,8 @@ from __future__ import annotations
 import pytest
 from fault_scenarios import ca2, fly
 
+from swarm_agent.runtime.agent import SILENT_HOLD_PERIODS
+
 
 def _fault(body: str) -> str:
     return "[[fault]]\n" + body + "\n"
@@ -37,7 +39,10 @@ def test_duplicated_frames_are_counted_as_replays_and_never_acted_on() -> None:
     m = fly(ca2(_fault('kind = "duplicate"\np = 1.0')), 1)
     duplicated = m["faults"]["counts"]["duplicated"]
     assert duplicated > 50
-    assert m["radio"]["rejected"]["replay"] == duplicated
+    # Every copy is a replay; so is each command relay copy heard (the other UAV passing
+    # on the START it already heard from the base station).
+    relayed = m["radio"]["relayed"]
+    assert duplicated <= m["radio"]["rejected"]["replay"] <= duplicated + relayed
     # Never acted on: the mission flies exactly as without the duplicates.
     assert m["min_distance_m"] == plain["min_distance_m"]
     assert [u["mission_time_s"] for u in m["uavs"]] == [u["mission_time_s"] for u in plain["uavs"]]
@@ -51,15 +56,17 @@ def test_latency_and_reordering_degrade_gracefully() -> None:
     assert m["radio"]["rejected"]["replay"] > 0
 
 
-def test_a_silent_neighbour_expires_within_ttl_plus_a_period() -> None:
+def test_a_silent_neighbour_is_held_until_its_expiry_not_dropped_at_the_ttl() -> None:
+    """A neighbour whose last message said it was flying is kept (dead-reckoned, with a
+    growing uncertainty) for SILENT_HOLD_PERIODS comm periods, not the 3-period ttl."""
     m = fly(ca2(_fault('kind = "silent"\nuav = 2\nat_s = 3.0')), 1)
     f = m["faults"]
     silent_from = f["activated_s"][0]
     assert silent_from == pytest.approx(f["mission_start_s"] + 3.0)
     expiry = next(e for e in f["expired"] if e["uav"] == 1 and e["neighbour"] == 2)
-    ttl, period = 3.0, 1.0
+    hold, period = SILENT_HOLD_PERIODS * 1.0, 1.0
     assert expiry["last_heard_s"] < silent_from
-    assert silent_from < expiry["t_s"] <= silent_from + ttl + period
+    assert silent_from + 3.0 + period < expiry["t_s"] <= silent_from + hold + period
     assert f["counts"]["silenced"] > 10
     assert m["all_reached"] and m["safety_violations"] == 0
 
