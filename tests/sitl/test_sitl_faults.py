@@ -62,8 +62,18 @@ async def test_killed_autopilot_sends_its_agent_to_alarm(autopilot: str, tmp_pat
         await h.start_mission()
 
         def under_way() -> bool:
-            p = h.position(1)
-            return p is not None and p[0] > 4.0 and flying(h, 1) and flying(h, 2)
+            # After the encounter, far from UAV 2's goal (UAV 1's start): UAV 1's beacon
+            # goes on saying it is there, widened by how far it may have gone, for the
+            # rest of the run, and a goal within the widened risk zone (safety + reaction
+            # + uncertainty, ≈ 20 m) of a hovering UAV is never free (the planner orbits it).
+            p1, p2 = h.position(1), h.position(2)
+            return (
+                p1 is not None
+                and p2 is not None
+                and p1[0] - p2[0] > 10.0
+                and flying(h, 1)
+                and flying(h, 2)
+            )
 
         assert await h.wait_for(under_way, 30.0), h.states()
         h.kill_autopilot(1)
