@@ -36,6 +36,9 @@ written. Geometry (metres, north/east from the origin):
   - goal_area6, goal_area4: UAVs from 40 m out, each on its goal's bearing, to goals
     6 m apart (a hexagon of side 6 m; a square of side 6 m). No goal is enclosed by
     others: a UAV hovering at each of them would leave a way in only 3 m from two.
+- relay/random50_200m: 50 UAVs, random starts and goals (each set ≥ 15 m apart) in a
+  200 m square centred on the base station — beyond the XBee model's 100 m reach from
+  it, so START and LAND reach the far UAVs only through the command relay.
 
 Reaction distance presets 5/10/15 m for 1/2/3 m/s (SPEC §4) are used where the
 setup does not vary the reaction distance itself. Duration limit: 4 × the ideal
@@ -382,6 +385,24 @@ def crowd_setups() -> list[Setup]:
 # ---------------------------------------------------------------------------- the grid
 
 
+def _scatter(rng: random.Random, n: int, half: float, min_sep: float) -> list[Point]:
+    points: list[Point] = []
+    while len(points) < n:
+        p = (round(rng.uniform(-half, half), 1), round(rng.uniform(-half, half), 1))
+        if all(math.dist(p, q) >= min_sep for q in points):
+            points.append(p)
+    return points
+
+
+def relay_traffic(n: int, side: float, seed: int, min_sep: float = 15.0) -> list[Uav]:
+    """``n`` UAVs with random starts and goals in a square of ``side`` metres centred on
+    the origin; starts ≥ ``min_sep`` apart, goals too (reproducible for ``seed``)."""
+    rng = random.Random(seed)
+    starts = _scatter(rng, n, side / 2.0, min_sep)
+    goals = _scatter(rng, n, side / 2.0, min_sep)
+    return [Uav(k + 1, s, [g]) for k, (s, g) in enumerate(zip(starts, goals, strict=True))]
+
+
 def _ca_defaults(v: int, r: float) -> dict[str, float]:
     return {
         "max_speed_mps": float(v),
@@ -454,6 +475,16 @@ def setups() -> list[Setup]:
             "2 flocks of 2 crossing at right angles; 2 m/s, reaction 10 m, flock range 5 m",
             _flock_defaults(2, 10.0, 5.0),
             cross2x2(),
+        )
+    )
+    out.append(
+        Setup(
+            "relay/random50_200m_v2_r10_s1.toml",
+            "random50_200m_v2_r10_s1",
+            "50 UAVs, random starts and goals in a 200 m square around the base station "
+            "(seed 1); 2 m/s, reaction 10 m",
+            _ca_defaults(2, 10.0),
+            relay_traffic(50, 200.0, seed=1),
         )
     )
     # Convenience copies at 2 m/s and 10 m (the demo flies scenarios/ca4.toml).

@@ -47,6 +47,13 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
             default=2.5,
             help="with no UAV expected: seconds to watch for answers after sending",
         )
+        p.add_argument(
+            "--hops",
+            type=int,
+            default=None,
+            help="how many times UAVs may relay the command to UAVs out of reach "
+            "(default 8; 0: not relayed, the 31-byte frame of agents without the relay)",
+        )
         p.set_defaults(func=run)
     from swarm_agent.cli.watch import register_watch
 
@@ -62,6 +69,8 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--repeat must be >= 1 (got {args.repeat})")
     if not 0 <= args.target <= 65535:
         raise UsageError(f"--target must be a UAV id 0..65535 (got {args.target})")
+    if args.hops is not None and not 0 <= args.hops <= 255:
+        raise UsageError(f"--hops must be 0..255 (got {args.hops})")
     if args.listen < 0:
         raise UsageError(f"--listen must be >= 0 (got {args.listen})")
     if not args.interval > 0:
@@ -116,13 +125,14 @@ def parse_uav_ids(text: str) -> set[int]:
 async def _send(
     radio: Radio, keyring: Keyring, command: Command, expect: set[int], args: argparse.Namespace
 ) -> CommandReport:
-    from swarm_agent.runtime.base_station import BaseStation
+    from swarm_agent.runtime.base_station import DEFAULT_HOP_LIMIT, BaseStation
     from swarm_agent.runtime.netguard import install_frame_filter
 
+    hops = DEFAULT_HOP_LIMIT if args.hops is None else args.hops
     install_frame_filter(radio)
     await radio.open()
     try:
-        return await BaseStation(radio, keyring).command(
+        return await BaseStation(radio, keyring, hop_limit=hops).command(
             command,
             target_id=args.target,
             expect=expect,

@@ -397,6 +397,9 @@ class SafetySection(ConfigModel):
     """Battery remaining below which the UAV lands, percent."""
     telemetry_stale_s: Annotated[Number, Field(gt=0)] = 1.0
     """Telemetry older than this counts as a lost flight-controller link, s."""
+    link_grace_s: Annotated[Number, Field(gt=0)] = 1.0
+    """A flight-controller link silent (no position) this long is lost (ALARM); a
+    shorter gap is ridden out and logged, s."""
     lost_link_action: Literal["land", "hold"] = "land"
     """What to do when the radio stops working: land, or hold position."""
     land_on_shutdown: Flag = True
@@ -417,9 +420,9 @@ class SafetySection(ConfigModel):
 
     ready_timeout_s: Annotated[Number, Field(gt=0)] = 60.0
     """How long to wait for the vehicle to be ready (GPS fix, home) before giving up, s."""
-    alarm_beacon_s: Annotated[Number, Field(ge=0)] = 30.0
-    """After an ALARM, keep broadcasting the last known position this long, unless the
-    UAV is known to be on the ground (0: stop at once)."""
+    alarm_beacon_s: Annotated[Number, Field(ge=0)] | None = None
+    """After an ALARM, keep broadcasting the last known position until the UAV is known
+    to be on the ground — at most this long, s, if set (0: stop at once)."""
     goal_blocked_s: Annotated[Number, Field(gt=0)] = 20.0
     """A goal that a UAV of another flock has kept occupied (within the safety distance
     of it, not moving) this long counts as blocked: the UAV reports ``goal_blocked``, s."""

@@ -14,6 +14,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import math
+import random
 import time
 from collections.abc import Awaitable, Callable, Coroutine
 from dataclasses import dataclass, field, replace
@@ -37,6 +38,7 @@ from swarm_agent.runtime.base_station import BASE_STATION_ID
 from swarm_agent.runtime.config import AgentConfig
 from swarm_agent.runtime.logs import AgentLog, JsonlSink
 from swarm_agent.runtime.netguard import RejectionSummary, install_frame_filter
+from swarm_agent.runtime.relay import CommandRelay
 from swarm_agent.vehicles.base import Telemetry, Vehicle, VehicleError
 
 T = TypeVar("T")
@@ -50,6 +52,21 @@ CLOCK_CHECK_MIN_REJECTED = 3
 CLOCK_CHECK_PERIOD_S = 1.0
 #: The supervisor's tick, s.
 SUPERVISOR_PERIOD_S = 0.1
+#: A flight-controller silence longer than this, ridden out within the grace, is logged
+#: as a link gap when the link comes back, s (telemetry normally arrives at 10 Hz).
+LINK_GAP_LOG_S = 0.3
+#: A neighbour that falls silent while in the air is kept (dead-reckoned, widened) this
+#: many comm periods after its last message, instead of the ttl (SPEC: 3 periods).
+SILENT_HOLD_PERIODS = 10.0
+#: How fast a silent neighbour's uncertainty grows, as a share of this UAV's max speed
+#: per second of silence beyond one comm period (``NeighbourTable.estimates``).
+SILENT_GROWTH_SHARE = 0.5
+#: How fast the reported position accuracy of a UAV in ALARM that lost its flight
+#: controller grows while it may still be hovering (GPS drift under a holding autopilot).
+ALARM_DRIFT_MPS = 0.1
+#: Whether a neighbour reporting a worse GPS accuracy than this UAV's nominal one (a UAV
+#: in ALARM reports how far it may have drifted) is widened by the difference.
+WIDEN_BY_ACCURACY = True
 
 
 class _Alarm(Exception):
@@ -99,6 +116,13 @@ class Agent:
         self.verifier = msg.FrameVerifier(keyring)
         self.rejections = RejectionSummary(self.verifier, radio.stats, 0.0)
         """Refused frames, summed up once a second (never one log line each)."""
+        # Relay delays; seeded again with the wall clock in ``run`` (reproducible in the
+        # simulator, whose wall clock starts the same in every run).
+        self.relay = CommandRelay(
+            radio,
+            random.Random(config.uav_id),
+            on_error=lambda e: self.log.warning("relay_send_failed", error=e),
+        )
         self.telem: Telemetry | None = None
         self.decision: Decision | None = None
         self.setpoint_ned: Vec3 | None = None
@@ -229,6 +253,7 @@ class Agent:
     async def run(self) -> AgentResult:
         self._loop = asyncio.get_running_loop()
         self._changed = asyncio.Event()
+        self.relay.rng.seed(self.cfg.uav_id * 1_000_003 + int(self.wall() * 1000))
         if self._log_arg is None and self.cfg.logging.dir is not None:
             sink = JsonlSink(
                 self.cfg.logging.dir / f"uav{self.cfg.uav_id}.jsonl",
@@ -259,6 +284,7 @@ class Agent:
                 self._spawn(tg, "supervisor", self._supervisor)
                 tg.create_task(self._sequencer(tg), name="mission")
         finally:
+            self.relay.cancel()
             with contextlib.suppress(Exception):
                 await self.radio.close()
             with contextlib.suppress(Exception):
@@ -296,6 +322,7 @@ class Agent:
             "kernel_dropped": st.kernel_dropped,
             "rejected": dict(self.verifier.counts),
             "neighbour_duplicates": self.table.duplicates,
+            "relayed": self.relay.relayed,
             "accepted": dict(self.counters),
         }
 
@@ -410,8 +437,10 @@ class Agent:
 
     async def _alarm_beacon(self) -> None:
         """After an ALARM the UAV may still be in the air (a lost link with an autopilot
-        that holds): keep broadcasting its last known state — and receiving — until fresh
-        telemetry shows it on the ground, or for ``alarm_beacon_s``, so others can avoid it."""
+        that holds): keep broadcasting its last known state — with a growing uncertainty,
+        see ``_flocam`` — and receiving, for as long as it is known airborne (until fresh
+        telemetry shows it on the ground, the agent is shut down, or ``alarm_beacon_s``),
+        so others can avoid it."""
         loop_deadline = self.now() + self.cfg.safety.alarm_beacon_s
         while self.now() < loop_deadline and not self._shutdown_requested:
             t = self.telem
@@ -484,7 +513,10 @@ class Agent:
             # Last known position only: do not let others dead-reckon an old velocity,
             # and widen the reported accuracy by how far it may have gone since.
             velocity, accel = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
-            hacc = t.gps_hacc_m + self._drift_bound_m
+            # Growing while it may drift, up to twice the accuracy: a holding autopilot
+            # flies on its GPS estimate, whose error wanders within about 2σ.
+            drift = min(ALARM_DRIFT_MPS * max(0.0, age), 2.0 * t.gps_hacc_m)
+            hacc = t.gps_hacc_m + self._drift_bound_m + drift
         return msg.Flocam(
             sender_id=self.cfg.uav_id,
             message_id=self._next_id("flocam"),
@@ -535,6 +567,7 @@ class Agent:
             if self.table.update(st, now):
                 self.count("flocam")
         elif isinstance(m, msg.Service):
+            self.relay.offer(frame, m)  # accepted, so authentic and new: pass it on once
             if m.target_id not in (0, self.cfg.uav_id):
                 return
             self.count("service")
@@ -549,7 +582,11 @@ class Agent:
     async def _expiry(self) -> None:
         while True:
             await asyncio.sleep(self.params.comm_period_s / 2)
-            gone = self.table.expire(self.now(), self.params.ttl_s)
+            gone = self.table.expire(
+                self.now(),
+                self.params.ttl_s,
+                hold_s=SILENT_HOLD_PERIODS * self.params.comm_period_s,
+            )
             if gone:
                 self.log.info("neighbours_expired", ids=gone)
 
@@ -579,7 +616,13 @@ class Agent:
             gps_hacc_m=t.gps_hacc_m,
             down_m=t.position_ned[2],
         )
-        estimates = self.table.estimates(own, now, self.params.comm_period_s)
+        estimates = self.table.estimates(
+            own,
+            now,
+            self.params.comm_period_s,
+            nominal_hacc_m=self.params.gps_hacc_m if WIDEN_BY_ACCURACY else None,
+            silent_growth_mps=SILENT_GROWTH_SHARE * self.params.max_speed_mps,
+        )
         goal = self.mission.current_goal
         d = decide(own, goal, estimates, self.params, now)
         block = self.goal_watch.update(
@@ -666,6 +709,7 @@ class Agent:
         S, lim = MissionState, self.cfg.safety
         clock_window: list[tuple[float, int, int]] = []
         next_clock_check = -math.inf
+        gap_s = 0.0  # the longest silence of the flight controller in the current gap
         while True:
             await asyncio.sleep(SUPERVISOR_PERIOD_S)
             refused = self.rejections.summary(self.now())
@@ -689,8 +733,20 @@ class Agent:
             t = self.telem
             if t is None:
                 continue
+            silent = t.link_silent_s + (now - t.time_s)
+            if silent > LINK_GAP_LOG_S:
+                gap_s = max(gap_s, silent)
+            elif gap_s:
+                self.count("link_gaps")
+                self.log.warning("vehicle_link_gap", gap_s=round(gap_s, 3), resumed=True)
+                gap_s = 0.0
             if not t.link_ok:
                 self.alarm("vehicle link lost")
+            elif t.link_silent_s > lim.link_grace_s:
+                self.alarm(
+                    f"vehicle link lost (no position for {t.link_silent_s:.2f} s > "
+                    f"link_grace_s {lim.link_grace_s:g} s)"
+                )
             elif now - t.time_s > lim.telemetry_stale_s:
                 self.alarm(f"telemetry stale ({now - t.time_s:.2f} s)")
             elif state in (S.FLYING, S.AT_START) and t.battery_pct < lim.battery_floor_pct:

@@ -3,6 +3,7 @@ or a simulator scenario)."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
@@ -27,14 +28,17 @@ class SafetyLimits:
     battery_floor_pct: float = 20.0
     telemetry_stale_s: float = 1.0
     """ALARM when the newest telemetry is older than this."""
+    link_grace_s: float = 1.0
+    """A flight-controller link silent this long (no position) is lost: ALARM; a shorter
+    gap is ridden out (the mission goes on; the gap is logged)."""
     lost_link_action: Literal["land", "hold"] = "land"
     ready_timeout_s: float = 60.0
     """How long to wait for the vehicle to be ready (position, home)."""
     command_timeout_s: float = 60.0
     """Take-off and landing must finish within this."""
-    alarm_beacon_s: float = 30.0
-    """After an ALARM, keep broadcasting the last known state this long unless fresh
-    telemetry shows the UAV on the ground (a lost link may leave it hovering)."""
+    alarm_beacon_s: float = math.inf
+    """After an ALARM, keep broadcasting the last known state until fresh telemetry shows
+    the UAV on the ground (a lost link may leave it hovering) — at most this long."""
     goal_blocked_s: float = 20.0
     """A goal occupied this long by a UAV that does not move counts as blocked."""
     goal_blocked_action: Literal["hold", "land"] = "hold"
@@ -98,9 +102,10 @@ def agent_config_from_profile(profile: Profile) -> AgentConfig:
             max_altitude_m=float(s.max_altitude_m),
             battery_floor_pct=float(s.battery_floor_pct),
             telemetry_stale_s=float(s.telemetry_stale_s),
+            link_grace_s=float(s.link_grace_s),
             lost_link_action=s.lost_link_action,
             ready_timeout_s=float(s.ready_timeout_s),
-            alarm_beacon_s=float(s.alarm_beacon_s),
+            alarm_beacon_s=math.inf if s.alarm_beacon_s is None else float(s.alarm_beacon_s),
             goal_blocked_s=float(s.goal_blocked_s),
             goal_blocked_action=s.goal_blocked_action,
         ),

@@ -30,7 +30,7 @@ _QUIET_DROPS = frozenset({"own"})
 #: Radio counters that count something other than frames (reported, not summed).
 _NOT_FRAMES = frozenset({"throttled_slices"})
 
-FLEET_FRAME_FILTER = FrameFilter(msg.FRAME_PREFIX, frozenset(msg.FRAME_BYTES.values()))
+FLEET_FRAME_FILTER = FrameFilter(msg.FRAME_PREFIX, msg.FRAME_SIZES)
 """Magic, format version and the frame lengths of the fleet's messages."""
 
 

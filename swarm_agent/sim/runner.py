@@ -10,7 +10,7 @@ import contextlib
 import hashlib
 import itertools
 import math
-from collections.abc import Callable, Coroutine
+from collections.abc import Callable, Coroutine, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -75,8 +75,13 @@ async def simulate(
     log_dir: Path | None = None,
     sample_hz: float = 10.0,
     observer: Observer | None = None,
+    base_commands: Sequence[tuple[float, msg.Command]] = (),
 ) -> SimRun:
-    """Fly ``scenario`` once; must run on an event loop (virtual or real time)."""
+    """Fly ``scenario`` once; must run on an event loop (virtual or real time).
+
+    ``base_commands``: (seconds after the mission start, command) pairs the simulated
+    base station broadcasts (to all, once each, as ``swarm-agent base`` does three
+    times), e.g. ``[(20.0, Command.LAND)]``."""
     loop = asyncio.get_running_loop()
     origin = _origin(scenario)
     uavs = scenario.uavs
@@ -197,8 +202,18 @@ async def simulate(
             await asyncio.sleep(delay)
         return await agent.run()
 
+    async def commander() -> None:
+        """The scripted commands, timed from the first UAV's START."""
+        while not any(a.mission.state is MissionState.FLYING for a in agents):  # noqa: ASYNC110
+            await asyncio.sleep(0.1)
+        t0 = loop.time()
+        for at_s, command in sorted(base_commands, key=lambda c: c[0]):
+            await asyncio.sleep(max(0.0, t0 + at_s - loop.time()))
+            await base.radio.send(base.service_frame(command))
+
     async with asyncio.TaskGroup() as tg:
         world_task = tg.create_task(world.run(), name="world")
+        command_task = tg.create_task(commander(), name="base-commands") if base_commands else None
         tasks = [
             tg.create_task(booted(a, float(d)), name=f"agent{a.cfg.uav_id}")
             for a, d in zip(agents, boot, strict=True)
@@ -222,6 +237,8 @@ async def simulate(
                 t.cancel()
         await faults.settle(SHUTDOWN_GRACE_S)
         start_task.cancel()
+        if command_task is not None:
+            command_task.cancel()
         fault_task.cancel()
         world_task.cancel()
         if watch_task is not None:
@@ -257,6 +274,7 @@ async def simulate(
         "lost": world.medium_stats.lost,
         "rejected": _sum_counts(r.radio_stats.get("rejected", {}) for r in results),
         "channel": "shared" if world.channel is not None else "off",
+        "relayed": sum(int(r.radio_stats.get("relayed", 0)) for r in results),
     }
     if world.channel is not None:
         metrics["radio"].update(world.channel.stats.report(world.vehicles.time_s))

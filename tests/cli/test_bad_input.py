@@ -210,6 +210,23 @@ CASES: list[tuple[list[str], str, list[str]]] = [
         "--expect names UAVs other than --target 3",
         [],
     ),
+    (
+        ["base", "land", "--radio", "udp-broadcast://:47000", "--key", "good.key", "--hops", "300"],
+        "--hops must be 0..255",
+        [],
+    ),
+    (
+        [
+            "base",
+            "land",
+            "--radio",
+            "udp-broadcast://:47000?fault=starve:block_s=1,every_s=2",
+            "--key",
+            "good.key",
+        ],
+        "'starve' is not a radio fault",
+        [],
+    ),
     (["fleet", "check", "missing.toml"], "missing.toml: no such file", []),
     (["fleet", "check", "adir"], "adir: is a directory", []),
     (["fleet", "check", "bad.toml"], "invalid TOML", []),
