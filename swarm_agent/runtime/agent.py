@@ -21,9 +21,10 @@ from typing import Any, TypeVar
 
 from swarm_agent.core import messages as msg
 from swarm_agent.core.distances import braking_distance_m
+from swarm_agent.core.lead import planning_lead_s, predicted_own
 from swarm_agent.core.mission import AIRBORNE_STATES, Mission, MissionEvent, MissionState
 from swarm_agent.core.neighbour_table import NeighbourTable, neighbour_state_from_flocam
-from swarm_agent.core.neighbours import OwnState, Vec3
+from swarm_agent.core.neighbours import Vec3
 from swarm_agent.core.planner import Decision, decide
 from swarm_agent.radios.base import Radio, RadioError
 from swarm_agent.runtime.base_station import BASE_STATION_ID
@@ -91,6 +92,8 @@ class Agent:
         self.decision: Decision | None = None
         self.setpoint_ned: Vec3 | None = None
         self.setpoint_speed_mps: float = config.params.max_speed_mps
+        self._next_setpoint_s: float | None = None
+        """When ``_setpoints`` sends next (its clock); the planner's lead time ends there."""
         self._streaming = asyncio.Event()
         self.counters: dict[str, int] = {}
         self.peer_clock_rejected = 0
@@ -543,11 +546,15 @@ class Agent:
     def _plan_once(self) -> None:
         t = self._require_telem()
         now = self.now()
-        own = OwnState(
-            id=self.cfg.uav_id,
-            position_ne=(t.position_ned[0], t.position_ned[1]),
-            velocity_ne=(t.velocity_ned[0], t.velocity_ned[1]),
-            flock=self.cfg.flock,
+        # Plan from where the UAV will be when this decision reaches the autopilot: the
+        # telemetry's age plus the wait for the next setpoint (core/lead.py).
+        lead = planning_lead_s(t.time_s, now, self._next_setpoint_s, 1.0 / self.cfg.setpoint_hz)
+        own = predicted_own(
+            self.cfg.uav_id,
+            (t.position_ned[0], t.position_ned[1]),
+            (t.velocity_ned[0], t.velocity_ned[1]),
+            self.cfg.flock,
+            lead,
         )
         estimates = self.table.estimates(own, now, self.params.comm_period_s)
         d = decide(own, self.mission.current_goal, estimates, self.params, now)
@@ -573,6 +580,7 @@ class Agent:
                     continue
             if self.setpoint_ned is not None:
                 await self.vehicle.set_position_setpoint(self.setpoint_ned, self.setpoint_speed_mps)
+            self._next_setpoint_s = self.now() + period
             await asyncio.sleep(period)
 
     async def _next_tick(self, start: float, period: float) -> None:

@@ -18,7 +18,10 @@ Definitions (SPEC §9, §10; all distances are 3-D Euclidean between true positi
   ``safety_distance_m``, for flock members the larger of their
   ``min_flock_distance_m``. ``violations`` lists them.
 - Per UAV: ``min_distance_m`` (to the closest other UAV over its mission),
-  ``path_length_m`` (sum of the distances between consecutive mission samples),
+  ``path_length_m``: the horizontal path flown while ``FLYING`` (the mission path of
+  the dissertation: the sum of the north/east distances between consecutive samples
+  that are both ``FLYING`` and counted by the mask; the climb, the hover at the start
+  and the landing in ``AT_GOAL`` are left out — a lone UAV's 40 m leg is ≈ 40 m),
   ``reached_goal`` and ``mission_time_s`` from the runner's ``UavOutcome``
   (``mission_time_s`` is ``None`` when the goal was not reached).
 - Flock offset: for every member and every mission sample at which at least one other
@@ -206,10 +209,16 @@ def _pair_minima(
     return best
 
 
+#: The state whose samples make up ``path_length_m`` (the mission path).
+PATH_STATE = "FLYING"
+
+
 def _path_lengths(pos: FloatArray, mask: BoolArray) -> FloatArray:
+    """Horizontal path per UAV over consecutive samples that are both in ``mask``."""
     if pos.shape[0] < 2:
         return np.zeros(pos.shape[1])
-    seg = np.linalg.norm(np.diff(np.where(mask[..., None], pos, 0.0), axis=0), axis=-1)
+    horizontal = np.where(mask[..., None], pos[..., :2], 0.0)
+    seg = np.linalg.norm(np.diff(horizontal, axis=0), axis=-1)
     both = mask[1:] & mask[:-1]
     return np.where(both, seg, 0.0).sum(axis=0)
 
@@ -282,7 +291,7 @@ def compute_metrics(
     uav_min = np.full(n, np.inf)
     np.minimum.at(uav_min, i, pair_min)
     np.minimum.at(uav_min, j, pair_min)
-    lengths = _path_lengths(pos, mask)
+    lengths = _path_lengths(pos, mask & traj.in_states((PATH_STATE,)))
 
     violating = np.flatnonzero(pair_min < limit)
     violations = [

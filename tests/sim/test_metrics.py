@@ -208,6 +208,24 @@ def test_ground_samples_do_not_count() -> None:
     assert m["safety_violations"] == 0
 
 
+def test_path_length_is_the_horizontal_path_while_flying() -> None:
+    # One UAV: climbs 10 m (PREPARING), hovers (AT_START), flies 30 m north while
+    # climbing another 5 m (FLYING), then lands at the goal (AT_GOAL): only the 30 m count.
+    rec = TrajectoryRecorder([1])
+    rows: list[tuple[float, float, float, str]] = []
+    rows += [(0.0, 0.0, -k, "PREPARING") for k in range(11)]
+    rows += [(0.0, 0.0, -10.0, "AT_START")] * 3
+    rows += [(3.0 * k, 0.0, -10.0 - 0.5 * k, "FLYING") for k in range(11)]
+    rows += [(30.0, 0.0, -15.0 + 1.5 * k, "AT_GOAL") for k in range(11)]
+    for k, (n, e, d, st) in enumerate(rows):
+        rec.record(
+            k * DT, north_m=[n], east_m=[e], down_m=[d], vn_mps=[0.0], ve_mps=[0.0], state=[st]
+        )
+    out = [UavOutcome(id=1, reached_goal=True, mission_time_s=10.0)]
+    m = compute_metrics(rec.trajectory(), specs(1), out, scenario="s", seed=0)
+    assert m["uavs"][0]["path_length_m"] == pytest.approx(30.0)
+
+
 def test_custom_mask_replaces_the_state_filter() -> None:
     pos, states = head_on(lateral_m=8.0)
     traj = record(pos, states)
