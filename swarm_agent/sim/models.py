@@ -1009,11 +1009,18 @@ class GpsArrayModel:
     RMS error (DRMS) equals the reported ``hacc`` (``gps_hacc_m``; DRMS 1.1 m gives
     the 2.2 m "2σ" of SPEC §8). Velocity errors are white, 1σ 0.21 m/s per axis.
 
-    Between fixes a receiver reports its last fix dead-reckoned with the fix's
-    velocity: ``fix + velocity × age`` (``reported``). ``err`` is the receiver's
-    current position error; ``offset`` is the error of the autopilot's own estimate,
-    the one it flies on: ``err`` low-passed with ``ekf_tau_s`` (an EKF fusing GPS
-    with the IMU moves smoothly, not in steps at every fix).
+    ``err`` is the receiver's current position error; ``offset`` is the error of the
+    autopilot's own estimate, the one it flies on: ``err`` low-passed with ``ekf_tau_s``
+    (an EKF fusing GPS with the IMU moves smoothly, not in steps at every fix). A fix
+    reports that estimate, ``truth + offset`` (as PX4 reports its EKF's position, the
+    one its position controller uses): telemetry and controller agree, and a waypoint
+    placed from telemetry lands where the planner meant it in the controller's frame.
+    (Reporting the raw ``truth + err`` instead put the two frames 0.1–0.5 m apart and
+    a lone UAV at 1 m/s, whose flight step is 0.75 m, took 12–24 % longer than d/v + v/a
+    on the 20–40 m legs; now −5…−1 %, the 1 m GPS error shortening or lengthening the
+    true path.) Between
+    fixes a receiver reports its last fix dead-reckoned with the fix's velocity:
+    ``fix + velocity × age`` (``reported``).
 
     Mode ``"ideal"``: no error, and every ``step`` is a fix.
     """
@@ -1089,7 +1096,7 @@ class GpsArrayModel:
             self.err_time[idx] = t
             vel_err = self.rng.standard_normal((k, 3)) * self.params.velocity_sigma_mps
             vel_err[:, 2] *= 0.5
-            self.fix_pos[idx] = true_pos[idx] + self.err[idx]
+            self.fix_pos[idx] = true_pos[idx] + self.offset[idx]
             self.fix_vel[idx] = true_vel[idx] + vel_err
             self.fix_time[idx] = t
             self.has_fix[idx] = True

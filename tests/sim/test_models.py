@@ -420,6 +420,22 @@ def test_gps_reports_last_fix_dead_reckoned_between_fixes() -> None:
     assert np.allclose(gps.reported_all(fix_t + 0.1)[0], p1)
 
 
+def test_gps_reports_the_estimate_the_autopilot_flies_on() -> None:
+    # Telemetry is the autopilot's estimate (as PX4 reports its EKF's), the same one its
+    # position controller flies on: a planner placing a waypoint from telemetry places it
+    # in the controller's frame, not 0.1-0.5 m off by the raw receiver's jitter.
+    gps = GpsArrayModel(20, rng=np.random.default_rng(3), hacc_m=1.0)
+    pos = np.zeros((20, 3))
+    gaps = []
+    for _ in range(int(30 / DT)):
+        fixed = gps.step(DT, pos, np.zeros((20, 3)))
+        idx = np.flatnonzero(fixed)
+        gaps.extend(np.abs(gps.fix_pos[idx] - gps.offset[idx]).ravel().tolist())
+        # Between fixes the raw error moves on; the estimate is low-passed.
+    assert max(gaps) < 1e-12
+    assert float(np.max(np.abs(gps.err - gps.offset))) > 0.01  # they do differ
+
+
 def test_ideal_gps_is_exact_at_every_step() -> None:
     gps = GpsArrayModel(3, rng=np.random.default_rng(0), hacc_m=1.0, mode="ideal")
     pos = np.arange(9.0).reshape(3, 3)
