@@ -86,6 +86,9 @@ class World(ConfigModel):
 
     gps: Literal["ideal", "measured"] = "ideal"
     """``ideal``: exact positions; ``measured``: the SPEC §8 GPS model."""
+    gps_common_share: Annotated[Number, Field(ge=0.0, le=1.0)] = 0.0
+    """``measured`` only: the share of the GPS error's variance all receivers have in
+    common (UAVs side by side see the same sky); 0, the default: independent errors."""
     packet_loss: Annotated[Literal["none", "xbee"] | float, BeforeValidator(_packet_loss)] = "none"
     """``none``, ``xbee`` (the SPEC §8 distance model) or a fixed probability 0..1."""
     latency_s: Annotated[Number, Field(ge=0)] = 0.0

@@ -997,6 +997,15 @@ class GpsParams:
     """Vertical error 1σ as a fraction of the horizontal accuracy."""
     ekf_tau_s: float = 3.0
     """Lag with which the autopilot's estimate follows the receiver's error."""
+    common_share: float = 0.0
+    """Share of the position error's variance that all receivers have in common (the
+    same satellites, ionosphere and troposphere seen side by side), in [0, 1]. 0: every
+    receiver's error is independent (the default, the conservative case for relative
+    positions); 1: all move together and relative positions are exact."""
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.common_share) and 0.0 <= self.common_share <= 1.0):
+            raise ValueError(f"common_share: must be in [0, 1], got {self.common_share!r}")
 
 
 class GpsArrayModel:
@@ -1059,10 +1068,24 @@ class GpsArrayModel:
         self._sigma = np.stack([self.sigma_axis, self.sigma_axis, self.sigma_vert], axis=1)
         # Start the error in its stationary distribution, so statistics hold from t = 0.
         self.err = rng.standard_normal((n, 3)) * self._sigma
+        # The common part (common_share > 0): one unit-σ Gauss-Markov process per axis
+        # for all receivers; each receiver's error is √(1−c)·own + √c·σ_i·common.
+        self._c = params.common_share
+        self._own = self.err.copy()
+        self._common = rng.standard_normal(3) if self._c > 0.0 else np.zeros(3)
+        if self._c > 0.0:
+            self.err = self._mix(np.arange(n))
         self.err_time = np.zeros(n)
         self.offset = self.err.copy()
         # Independent phases: the first fix of each receiver comes somewhere in one interval.
         self.next_fix = rng.uniform(0.0, 1.0, n) * self._intervals(n)
+
+    def _mix(self, idx: npt.NDArray[np.intp]) -> FloatArray:
+        c = self._c
+        mixed: FloatArray = math.sqrt(1.0 - c) * self._own[idx] + math.sqrt(c) * (
+            self._sigma[idx] * self._common
+        )
+        return mixed
 
     def _intervals(self, k: int) -> FloatArray:
         p = self.params
@@ -1083,6 +1106,11 @@ class GpsArrayModel:
             self.fix_count += 1
             return np.ones(self.n, dtype=np.bool_)
         self.offset += (self.err - self.offset) * min(1.0, dt / self.params.ekf_tau_s)
+        if self._c > 0.0:
+            phi_c = math.exp(-dt / self.params.error_tau_s)
+            self._common = self._common * phi_c + self.rng.standard_normal(3) * math.sqrt(
+                1.0 - phi_c * phi_c
+            )
         due = self.next_fix <= t
         idx = due.nonzero()[0]
         if idx.size:
@@ -1090,9 +1118,15 @@ class GpsArrayModel:
             age = t - self.err_time[idx]
             phi = np.exp(-age / self.params.error_tau_s)[:, None]
             sig = self._sigma[idx]
-            self.err[idx] = self.err[idx] * phi + self.rng.standard_normal((k, 3)) * sig * np.sqrt(
-                1.0 - phi * phi
-            )
+            if self._c > 0.0:
+                self._own[idx] = self._own[idx] * phi + self.rng.standard_normal(
+                    (k, 3)
+                ) * sig * np.sqrt(1.0 - phi * phi)
+                self.err[idx] = self._mix(idx)
+            else:
+                self.err[idx] = self.err[idx] * phi + self.rng.standard_normal(
+                    (k, 3)
+                ) * sig * np.sqrt(1.0 - phi * phi)
             self.err_time[idx] = t
             vel_err = self.rng.standard_normal((k, 3)) * self.params.velocity_sigma_mps
             vel_err[:, 2] *= 0.5

@@ -21,7 +21,7 @@ from swarm_agent.runtime.base_station import BASE_STATION_ID, BaseStation
 from swarm_agent.runtime.config import AgentConfig, LogSettings, SafetyLimits
 from swarm_agent.sim.faults import FaultPlan
 from swarm_agent.sim.metrics import UavOutcome, UavSpec, compute_metrics
-from swarm_agent.sim.models import VehicleLimits
+from swarm_agent.sim.models import GpsParams, VehicleLimits
 from swarm_agent.sim.outputs import write_run_outputs
 from swarm_agent.sim.trajectory import Trajectory, TrajectoryRecorder
 from swarm_agent.sim.vloop import run_virtual
@@ -92,6 +92,7 @@ async def simulate(
         keep_history=False,
         wind_ne_mps=(float(w.wind_mps[0]), float(w.wind_mps[1])),
         gust_std_mps=float(w.gust_mps),
+        gps_params=GpsParams(common_share=float(w.gps_common_share)),
         **radio_timing,
     )
     keyring = _keyring(seed)

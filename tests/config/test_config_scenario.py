@@ -98,6 +98,14 @@ def test_world_defaults_and_extensions() -> None:
     assert world.origin.lat_deg == 47.0
 
 
+def test_gps_common_share_defaults_to_independent_errors_and_is_checked() -> None:
+    assert load_scenario_text(HEAD + uav(1), "s.toml").world.gps_common_share == 0.0
+    text = HEAD + '[world]\ngps = "measured"\ngps_common_share = 0.8\n' + uav(1)
+    assert load_scenario_text(text, "s.toml").world.gps_common_share == 0.8
+    bad = issues(HEAD + "[world]\ngps_common_share = 1.5\n" + uav(1))
+    assert list(bad) == ["world.gps_common_share"]
+
+
 def test_params_merge_defaults_and_overrides() -> None:
     text = (
         HEAD

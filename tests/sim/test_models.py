@@ -10,6 +10,7 @@ import pytest
 from swarm_agent.sim.models import (
     CommandRejected,
     GpsArrayModel,
+    GpsParams,
     Mode,
     RadioLossModel,
     VehicleArrayModel,
@@ -434,6 +435,32 @@ def test_gps_reports_the_estimate_the_autopilot_flies_on() -> None:
         # Between fixes the raw error moves on; the estimate is low-passed.
     assert max(gaps) < 1e-12
     assert float(np.max(np.abs(gps.err - gps.offset))) > 0.01  # they do differ
+
+
+@pytest.mark.parametrize("share", [0.0, 0.8])
+def test_gps_common_share_correlates_receivers_and_keeps_their_accuracy(share: float) -> None:
+    n = 200
+    gps = GpsArrayModel(
+        n, rng=np.random.default_rng(5), hacc_m=1.0, params=GpsParams(common_share=share)
+    )
+    errs = []
+    for k in range(int(400 / DT)):
+        gps.step(DT, np.zeros((n, 3)), np.zeros((n, 3)))
+        if k % 250 == 0:
+            errs.append(gps.err[:, :2].copy())
+    e = np.array(errs)  # (T, N, 2)
+    # Each receiver keeps its accuracy (DRMS = hacc) ...
+    drms = math.sqrt(float(np.mean(np.sum(e**2, axis=2))))
+    assert drms == pytest.approx(1.0, rel=0.15)
+    # ... and two receivers' errors correlate by the common share.
+    a, b = e[:, 0::2, 0].ravel(), e[:, 1::2, 0].ravel()
+    corr = float(np.corrcoef(a, b)[0, 1])
+    assert corr == pytest.approx(share, abs=0.1)
+
+
+def test_gps_common_share_out_of_range_is_named() -> None:
+    with pytest.raises(ValueError, match="common_share"):
+        GpsParams(common_share=1.5)
 
 
 def test_ideal_gps_is_exact_at_every_step() -> None:
