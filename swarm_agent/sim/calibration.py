@@ -28,6 +28,7 @@ __all__ = [
     "LEGS",
     "SPEEDS",
     "LegResult",
+    "fly_all",
     "fly_lone_leg",
     "ideal_time_s",
     "markdown_table",
