@@ -115,6 +115,8 @@ def gaps(
     half_accel = 0.5 * accel
     beyond = reach_m / GAP_SHARE
     for nb in neighbours:
+        if nb.mission_state == _DONE:
+            continue  # landed and disarmed: no longer in anybody's way
         qx, qy = nb.position_ne
         dx = qx - px
         dy = qy - py
@@ -182,6 +184,7 @@ _SQRT2 = math.sqrt(2.0)
 #: Mission states in which a UAV no longer claims its goal (LANDING is still airborne
 #: there, but its height is in the gap), by value: LANDING, DONE.
 _DOWN = frozenset({5, 6})
+_DONE = 6
 
 
 def _keep_out(

@@ -437,6 +437,17 @@ class Agent:
             with contextlib.suppress(VehicleError):
                 await self.vehicle.disarm()
             self.event(MissionEvent.LANDED)
+            await self._farewell()
+
+    async def _farewell(self) -> None:
+        """Tell the neighbours this UAV is DONE (on the ground), so that they drop it at
+        once instead of holding a silent, possibly airborne neighbour and keeping clear
+        of its goal (the crowd guard's right of way at shared goals)."""
+        t = self.telem
+        if t is None or self.mission.state is not MissionState.DONE:
+            return
+        with contextlib.suppress(RadioError, ValueError):
+            await self.radio.send(msg.encode(self._flocam(t), self.keyring))
 
     async def _alarm_beacon(self) -> None:
         """After an ALARM the UAV may still be in the air (a lost link with an autopilot
