@@ -162,7 +162,7 @@ def gaps(
             # It needs its braking distance to stop (or to turn back) — counted from where
             # it last reported, since it may have been braking ever since.
             w = math.hypot(wx, wy)
-            reach_stop = braking_distance_m(w, accel, params.jerk_mps3) / w - age
+            reach_stop = _brake(w, accel, params.jerk_mps3) / w - age
             sx = dx + wx * reach_stop
             sy = dy + wy * reach_stop
             hs = math.hypot(sx, sy)
@@ -263,19 +263,33 @@ def stop_speed(distance_m: float, params: BehaviourParams, latency_s: float = LA
     return max(y * y, 0.0)
 
 
+def _brake(v: float, accel: float, jerk: float) -> float:
+    """``braking_distance_m`` without its input checks (the planner's hot path)."""
+    t1 = accel / jerk
+    v1 = v - accel * t1 / 2.0
+    if v1 > 0.0:
+        return v * t1 - jerk * t1 * t1 * t1 / 6.0 + v1 * v1 / (2.0 * accel)
+    if v <= 0.0:
+        return 0.0
+    return 2.0 / 3.0 * v * math.sqrt(2.0 * v / jerk)
+
+
 def overrun(
     gs: Iterable[Gap], velocity: Vec2, params: BehaviourParams, latency_s: float = LATENCY_S
 ) -> Gap | None:
     """The gap this UAV's own velocity already closes too fast to stop inside, if any
     (the worst one); ``latency_s`` 0 asks whether even braking at once comes too late."""
     vx, vy = velocity
+    a = params.max_accel_mps2
+    j = params.jerk_mps3
     worst: Gap | None = None
     worst_excess = 0.0
     for g in gs:
         s = vx * g.ux + vy * g.uy
         if s <= 0.0:
             continue
-        excess = s - stop_speed(g.allowed_m, params, latency_s)
+        # Stopping from s needs more than the share: by how much (in metres).
+        excess = _brake(s, a, j) + s * latency_s - g.allowed_m
         if excess > worst_excess:
             worst = g
             worst_excess = excess
