@@ -58,7 +58,9 @@ over all runs (``closest_m``, ``closest_other_m``), the share of runs in which e
 reached its goal (``all_reached_share``), the mission time against the ideal
 ``d/v + v/a`` (``time_ratio``: per run the mean over the UAVs that arrived;
 ``time_ratio_max``: the worst UAV of any run), and the shared radio channel's busy share
-and the share of frame copies lost to collisions.
+and the share of frame copies lost to collisions. ``airborne_*``: the same pair counts
+and closest approaches over every instant both UAVs are in the air (take-off, hovering
+and landing included: ``metrics.json`` ``airborne``), the figures safety claims use.
 
 May import numpy, rich, ``swarm_agent.core``, ``swarm_agent.sim`` (the runner lazily)
 and the standard library.
@@ -141,9 +143,15 @@ RUN_COLUMNS: tuple[str, ...] = (
     "time_ratio_max",
     "channel_busy_share",
     "lost_collision_share",
+    # Distances over every instant both UAVs are airborne (metrics.json "airborne").
+    "airborne_pairs",
+    "airborne_min_m",
+    "airborne_min_other_m",
 )
-#: Columns older versions wrote (a runs.csv with this header reads, the rest empty).
+#: Columns older versions wrote (a runs.csv whose header is RUN_COLUMNS cut after one of
+#: these reads, the rest empty).
 _OLD_RUN_COLUMNS = RUN_COLUMNS[: RUN_COLUMNS.index("flocks_json") + 1]
+_OLD_HEADER_ENDS = ("flocks_json", "lost_collision_share")
 _FLOAT_COLUMNS = frozenset(
     {
         "min_distance_m",
@@ -162,9 +170,13 @@ _FLOAT_COLUMNS = frozenset(
         "time_ratio_max",
         "channel_busy_share",
         "lost_collision_share",
+        "airborne_min_m",
+        "airborne_min_other_m",
     }
 )
-_INT_COLUMNS = frozenset({"seed", "safety_violations", "safety_pairs", "flock_pairs"})
+_INT_COLUMNS = frozenset(
+    {"seed", "safety_violations", "safety_pairs", "flock_pairs", "airborne_pairs"}
+)
 _BOOL_COLUMNS = frozenset({"all_reached"})
 _JSON_COLUMNS = frozenset({"uavs_json", "flocks_json"})
 #: Scenario parameters recorded per setup (for the summary axes and limit lines).
@@ -586,7 +598,11 @@ def read_runs(path: str | Path) -> list[dict[str, Any]]:
     header = next(reader, None)
     if header is None:
         return []
-    old_format = tuple(header) == _OLD_RUN_COLUMNS
+    old_format = (
+        bool(header)
+        and header[-1] in _OLD_HEADER_ENDS
+        and tuple(header) == (RUN_COLUMNS[: len(header)])
+    )
     if tuple(header) != RUN_COLUMNS and not old_format:
         raise GridError(
             f"{path}: columns {header} differ from this version's {list(RUN_COLUMNS)}; "
@@ -594,7 +610,7 @@ def read_runs(path: str | Path) -> list[dict[str, Any]]:
         )
     rows = []
     for lineno, cells in enumerate(reader, start=2):
-        if old_format and len(cells) == len(_OLD_RUN_COLUMNS):
+        if old_format and len(cells) == len(header):
             cells = cells + [""] * (len(RUN_COLUMNS) - len(cells))
         if len(cells) != len(RUN_COLUMNS):
             raise GridError(f"{path}:{lineno}: expected {len(RUN_COLUMNS)} cells, got {len(cells)}")
@@ -637,7 +653,11 @@ def metrics_to_row(metrics: Mapping[str, Any]) -> dict[str, Any]:
     kinds = [v.get("kind") for v in metrics.get("violations", [])]
     radio = metrics.get("radio") or {}
     copies = (radio.get("delivered") or 0) + (radio.get("lost_collision") or 0)
+    air = metrics.get("airborne") or {}
     return {
+        "airborne_pairs": air.get("safety_violations"),
+        "airborne_min_m": air.get("min_distance_m"),
+        "airborne_min_other_m": air.get("min_distance_other_m"),
         "safety_pairs": sum(1 for k in kinds if k == "safety"),
         "flock_pairs": sum(1 for k in kinds if k == "flock"),
         "time_ratio_mean": _mean(ratios),
@@ -940,6 +960,13 @@ def summarise(
                 "closest_other_m": _min(r["min_distance_other_m"] for r in ok),
                 "time_ratio": _ci(r["time_ratio_mean"] for r in ok),
                 "time_ratio_max": _max(r["time_ratio_max"] for r in ok),
+                "airborne_pairs_per_run": _ci(r["airborne_pairs"] for r in ok),
+                "airborne_pairs_max": _max(r["airborne_pairs"] for r in ok),
+                "airborne_violation_share": (
+                    sum(1 for r in ok if (r["airborne_pairs"] or 0) > 0) / n_ok if n_ok else None
+                ),
+                "airborne_closest_m": _min(r["airborne_min_m"] for r in ok),
+                "airborne_closest_other_m": _min(r["airborne_min_other_m"] for r in ok),
                 "channel_busy_share": _ci(r["channel_busy_share"] for r in ok),
                 "lost_collision_share": _ci(r["lost_collision_share"] for r in ok),
                 "per_uav": [
@@ -963,6 +990,7 @@ _SUMMARY_STATS = (
     "time_ratio",
     "channel_busy_share",
     "lost_collision_share",
+    "airborne_pairs_per_run",
 )
 #: Single numbers per setup in summary.csv, after the statistics.
 _SUMMARY_VALUES = (
@@ -973,6 +1001,10 @@ _SUMMARY_VALUES = (
     "closest_m",
     "closest_other_m",
     "time_ratio_max",
+    "airborne_pairs_max",
+    "airborne_violation_share",
+    "airborne_closest_m",
+    "airborne_closest_other_m",
 )
 
 

@@ -71,3 +71,25 @@ def test_ideal_time_is_d_over_v_plus_v_over_a() -> None:
     p = BehaviourParams(max_speed_mps=2.0)
     assert ideal_time_s((0.0, 0.0), [(40.0, 0.0)], p) == pytest.approx(20.0 + 2.0 / 2.29)
     assert ideal_time_s((0.0, 0.0), [(3.0, 4.0), (3.0, 0.0)], p) == pytest.approx(4.5 + 2 / 2.29)
+
+
+def test_airborne_pairs_and_closest_are_recorded_and_summarised(tmp_path: Path) -> None:
+    m = metrics([], [12.0, 14.0])
+    m["airborne"] = {"safety_violations": 1, "min_distance_m": 4.2, "min_distance_other_m": 4.2}
+    row = metrics_to_row(m)
+    assert (row["airborne_pairs"], row["airborne_min_m"]) == (1, 4.2)
+    full = {"setup": "s", "group": "g", "scenario": "x", "seed": 0, "status": "ok", **row}
+    (s,) = summarise([full])
+    assert s["airborne_pairs_max"] == 1 and s["airborne_closest_m"] == 4.2
+    assert s["airborne_violation_share"] == 1.0
+    # A runs.csv written before the airborne columns still reads.
+    head = RUN_COLUMNS[: RUN_COLUMNS.index("lost_collision_share") + 1]
+    path = tmp_path / "runs.csv"
+    with path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(head)
+        cells = ["s", "g", "x", "0", "ok", "", "true"] + [""] * (len(head) - 7)
+        cells[head.index("uavs_json")] = cells[head.index("flocks_json")] = "[]"
+        w.writerow(cells)
+    (old,) = read_runs(path)
+    assert old["airborne_pairs"] is None and old["all_reached"] is True
