@@ -45,7 +45,7 @@ from swarm_agent.config.errors import (
     read_toml_file,
     show,
 )
-from swarm_agent.core.params import BEHAVIOUR_KEYS, BehaviourParams
+from swarm_agent.core.params import BEHAVIOUR_KEYS, PLANNER_NAMES, BehaviourParams
 
 #: UAV ids and flock numbers are small integers (they travel in every message).
 MAX_UAV_ID = 65535  # the wire carries 16-bit sender ids; 0 is the base station
@@ -166,6 +166,19 @@ class BehaviourKeys(ConfigModel):
     """GPS horizontal accuracy 1σ, m (default 1.0)."""
     planner_period_s: Number | None = None
     """Planner tick period, s (default 0.1)."""
+    planner: str | None = None
+    """Which planner decides: "force-torque" (default), "orca" or "potential-field"."""
+
+    @field_validator("planner")
+    @classmethod
+    def _known_planner(cls, value: str | None) -> str | None:
+        if value is not None and value not in PLANNER_NAMES:
+            raise PydanticCustomError(
+                "config_planner",
+                "must be one of {allowed} (got {got})",
+                {"allowed": ", ".join(f'"{n}"' for n in PLANNER_NAMES), "got": show(value)},
+            )
+        return value
 
     @field_validator(*BEHAVIOUR_KEYS)
     @classmethod
@@ -175,7 +188,8 @@ class BehaviourKeys(ConfigModel):
             return None
         name = info.field_name or ""
         try:
-            BehaviourParams(**{name: value})
+            one: dict[str, Any] = {name: value}
+            BehaviourParams(**one)
         except ValueError as exc:
             raise PydanticCustomError(
                 "config_behaviour",
@@ -184,9 +198,12 @@ class BehaviourKeys(ConfigModel):
             ) from None
         return value
 
-    def behaviour_overrides(self) -> dict[str, float]:
-        """The behaviour keys that were set."""
-        return {k: v for k in BEHAVIOUR_KEYS if (v := getattr(self, k)) is not None}
+    def behaviour_overrides(self) -> dict[str, Any]:
+        """The behaviour keys that were set (numbers, and ``planner``)."""
+        out: dict[str, Any] = {k: v for k in BEHAVIOUR_KEYS if (v := getattr(self, k)) is not None}
+        if self.planner is not None:
+            out["planner"] = self.planner
+        return out
 
 
 # ---------------------------------------------------------------------------- URLs

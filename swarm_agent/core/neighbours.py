@@ -21,6 +21,8 @@ class OwnState:
     """Own horizontal velocity, m/s."""
     flock: int = 0
     """Flock group; 0 flies alone."""
+    gps_hacc_m: float | None = None
+    """Own reported GPS accuracy, 1σ (None: the behaviour key ``gps_hacc_m``)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -66,6 +68,8 @@ class NeighbourEstimate:
     distance_m: float
     """‖d_j^e‖."""
     goal_ne: Vec2 | None = None
+    gps_hacc_m: float | None = None
+    """The GPS accuracy (1σ) the neighbour reported; None when unknown."""
 
 
 def estimate(
@@ -97,4 +101,5 @@ def estimate(
         offset_ne=d,
         distance_m=math.hypot(d[0], d[1]),
         goal_ne=n.goal_ne,
+        gps_hacc_m=n.gps_hacc_m,
     )

@@ -24,6 +24,10 @@ BEHAVIOUR_KEYS: tuple[str, ...] = (
     "planner_period_s",
 )
 
+#: The planners a UAV can fly with (behaviour key ``planner``, ``swarm_agent.core.planners``):
+#: the seed's force/torque rules (the default) and the two baselines of issue #15.
+PLANNER_NAMES: tuple[str, ...] = ("force-torque", "orca", "potential-field")
+
 
 @dataclass(frozen=True, slots=True)
 class BehaviourParams:
@@ -62,11 +66,18 @@ class BehaviourParams:
     """GPS horizontal accuracy, 1σ."""
     planner_period_s: float = 0.1
     """Planner tick period."""
+    planner: str = "force-torque"
+    """Which planner decides (one of PLANNER_NAMES); not a number, so not in BEHAVIOUR_KEYS."""
 
     def __post_init__(self) -> None:
+        if self.planner not in PLANNER_NAMES:
+            raise ValueError(
+                f"planner: must be one of {', '.join(repr(n) for n in PLANNER_NAMES)}, "
+                f"got {self.planner!r}"
+            )
         for f in fields(self):
             value = getattr(self, f.name)
-            if value is None:
+            if value is None or f.name == "planner":
                 continue
             if not isinstance(value, int | float) or isinstance(value, bool):
                 raise ValueError(f"{f.name}: expected a number, got {value!r}")

@@ -24,7 +24,8 @@ from swarm_agent.core.distances import braking_distance_m
 from swarm_agent.core.mission import AIRBORNE_STATES, Mission, MissionEvent, MissionState
 from swarm_agent.core.neighbour_table import NeighbourTable, neighbour_state_from_flocam
 from swarm_agent.core.neighbours import OwnState, Vec3
-from swarm_agent.core.planner import Decision, decide
+from swarm_agent.core.planner import Decision
+from swarm_agent.core.planners import plan
 from swarm_agent.radios.base import Radio, RadioError
 from swarm_agent.runtime.base_station import BASE_STATION_ID
 from swarm_agent.runtime.config import AgentConfig
@@ -548,9 +549,10 @@ class Agent:
             position_ne=(t.position_ned[0], t.position_ned[1]),
             velocity_ne=(t.velocity_ned[0], t.velocity_ned[1]),
             flock=self.cfg.flock,
+            gps_hacc_m=t.gps_hacc_m,
         )
         estimates = self.table.estimates(own, now, self.params.comm_period_s)
-        d = decide(own, self.mission.current_goal, estimates, self.params, now)
+        d = plan(own, self.mission.current_goal, estimates, self.params, now)
         self.decision = d
         if self.cfg.logging.log_decisions and self.log.sink is not None:
             self.log.debug("decision", **d.to_log_dict())
