@@ -20,6 +20,10 @@ written. Geometry (metres, north/east from the origin):
 - extra/circle8: 8 UAVs on a circle of radius 20, 45° apart, each to the antipode.
 - extra/cross2x2: flock 1 at (-30, ±3.5) → (30, 0) and flock 2 at (±3.5, -30) → (0, 30),
   crossing at right angles over the origin.
+- baselines/: crowd-like setups for the planner comparison of issue #15 (see
+  ``baseline_setups``): random traffic (starts and goals drawn in a square centred on
+  the origin, all ≥ 15 m apart, one layout seed per file), a circle swap of 16 and mixed
+  speeds (1, 2, 3 m/s in one sky, each UAV with its preset reaction distance).
 
 Reaction distance presets 5/10/15 m for 1/2/3 m/s (SPEC §4) are used where the
 setup does not vary the reaction distance itself. Duration limit: 4 × the ideal
@@ -31,6 +35,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import math
+import random
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -54,6 +59,8 @@ class Uav:
     start: Point
     goals: list[Point]
     flock: int = 0
+    keys: dict[str, float] = field(default_factory=dict)
+    """Behaviour keys of this UAV alone (override [defaults])."""
 
 
 @dataclass
@@ -107,6 +114,7 @@ def render(setup: Setup) -> str:
             f"start = {_point(uav.start)}",
             f"goals = [{', '.join(_point(g) for g in uav.goals)}]",
             f"flock = {uav.flock}",
+            *(f"{k} = {_num(v)}" for k, v in uav.keys.items()),
         ]
     return "\n".join(lines) + "\n"
 
@@ -257,6 +265,76 @@ def setups() -> list[Setup]:
         text = ca[setup][2]
         desc = f"{text}; 2 m/s, reaction distance 10 m"
         out.append(Setup(f"{setup}.toml", setup, desc, _ca_defaults(2, 10.0), geometry()))
+    out.extend(baseline_setups())
+    return out
+
+
+# ---------------------------------------------------------------------------- baselines
+
+
+def _spread_points(rng: random.Random, n: int, side: float, gap: float) -> list[Point]:
+    """``n`` points uniform in a ``side`` square centred on the origin, all ≥ ``gap`` apart."""
+    points: list[Point] = []
+    while len(points) < n:
+        p = (rng.uniform(-side / 2, side / 2), rng.uniform(-side / 2, side / 2))
+        if all(math.dist(p, q) >= gap for q in points):
+            points.append(p)
+    return points
+
+
+def random_traffic(n: int, side: float, layout_seed: int, gap: float = 15.0) -> list[Uav]:
+    """Starts and goals drawn in the square, every start ≥ gap from every other start,
+    every goal from every other goal, and each goal ≥ 2·gap from its own start."""
+    rng = random.Random(layout_seed)
+    while True:
+        starts = _spread_points(rng, n, side, gap)
+        goals = _spread_points(rng, n, side, gap)
+        if all(math.dist(s, g) >= 2 * gap for s, g in zip(starts, goals, strict=True)):
+            return [Uav(i + 1, s, [g]) for i, (s, g) in enumerate(zip(starts, goals, strict=True))]
+
+
+def mixed_speeds(n: int, side: float, layout_seed: int) -> list[Uav]:
+    """Random traffic where UAV k flies at 1, 2 or 3 m/s (k mod 3) with its preset reaction."""
+    uavs = random_traffic(n, side, layout_seed)
+    for k, u in enumerate(uavs):
+        v = SPEEDS[k % 3]
+        u.keys = {"max_speed_mps": float(v), "reaction_distance_m": REACTION_PRESET[v]}
+    return uavs
+
+
+def baseline_setups() -> list[Setup]:
+    """Crowd-like setups for the planner comparison (scenarios/grids/baselines.toml)."""
+    d2 = _ca_defaults(2, 10.0)
+    out = [
+        Setup(
+            f"baselines/random{n}_s{seed}.toml",
+            f"random{n}_s{seed}",
+            f"{n} UAVs, random starts and goals in a {side:g} m square (all >= 15 m apart,"
+            f" layout seed {seed}); 2 m/s, reaction 10 m",
+            d2,
+            random_traffic(n, side, seed),
+        )
+        for n, side, seed in ((10, 70.0, 1), (10, 70.0, 2), (20, 90.0, 1))
+    ]
+    out.append(
+        Setup(
+            "baselines/circle16_v2_r10.toml",
+            "circle16_v2_r10",
+            "16 UAVs on a 30 m circle, each to the antipode; 2 m/s, reaction 10 m",
+            d2,
+            _circle(16, 30.0),
+        )
+    )
+    out.append(
+        Setup(
+            "baselines/mixed12_s1.toml",
+            "mixed12_s1",
+            "12 UAVs, random starts and goals in an 80 m square, at 1, 2 and 3 m/s (reaction"
+            " 5, 10, 15 m)",
+            {**d2, "max_speed_mps": 1.0, "reaction_distance_m": 5.0},
+            mixed_speeds(12, 80.0, 1),
+        )
+    )
     return out
 
 
