@@ -9,7 +9,14 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-BENCHES = ["bench_planner", "bench_world", "bench_sim", "bench_codec", "bench_fuzz"]
+BENCHES = [
+    "bench_planner",
+    "bench_planners",
+    "bench_world",
+    "bench_sim",
+    "bench_codec",
+    "bench_fuzz",
+]
 
 
 def main() -> None:

@@ -22,6 +22,8 @@ How the seed's parameters map (module constants below):
 * time horizon ``τ = d_reaction / v_max``: the time to cross the reaction zone;
 * neighbour distance ``d_safety + 2·d_reaction + 4σ_own``: the combined radius plus what
   two UAVs closing head-on at full speed cover in τ — farther ones constrain nothing;
+* at most the MAX_NEIGHBOURS closest within that distance (RVO2's ``maxNeighbors``;
+  its examples use 10), so that a decision costs O(1) lines in a crowd;
 * neighbours are taken where they are *now* (dead-reckoned from their last message), with
   the velocity they last reported — ORCA's own model of the other agent;
 * preferred velocity: towards the goal at ``v_max``; collision case time step: the
@@ -47,6 +49,7 @@ from swarm_agent.core.planner import Decision, RiskyNeighbour, risk
 from swarm_agent.core.vec import EPS, ZERO, unit
 
 __all__ = [
+    "MAX_NEIGHBOURS",
     "MIN_SPEED_MPS",
     "RVO_EPSILON",
     "SYMMETRY_NUDGE",
@@ -59,6 +62,9 @@ __all__ = [
     "orca_setup",
     "orca_velocity",
 ]
+
+#: At most this many neighbours, the closest, give a half-plane (RVO2's maxNeighbors).
+MAX_NEIGHBOURS = 10
 
 #: RVO2's tolerance for (almost) parallel lines.
 RVO_EPSILON = 1e-5
@@ -313,6 +319,7 @@ def decide_orca(
         if d_sq < reach_sq:
             near.append((d_sq, nb))
     near.sort(key=lambda e: e[0])
+    del near[MAX_NEIGHBOURS:]
     others = [
         Other(
             nb.position_ne,
