@@ -107,3 +107,40 @@ vary = {{ planner = ["force-torque", "orca", "potential-field"] }}
     grid.write_text(grid.read_text().replace('"orca"', '"rvo"'))
     with pytest.raises(ValueError, match="planner"):
         load_grid(grid)
+
+
+@pytest.mark.slow
+def test_the_baselines_grid_and_its_report(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import importlib.util
+
+    from swarm_agent.sim.sweep import run_sweep
+
+    grid = load_grid(REPO / "scenarios" / "grids" / "baselines.toml")
+    names = [s.name for s in grid.setups]
+    assert len(names) == 9 * 3 * 2 + 5 * 3
+    for planner in PLANNER_NAMES:
+        assert f"ca4_v3_r10_{planner}" in names and f"ca2_v2_r10_{planner}_ideal" in names
+        assert f"circle16_v2_r10_{planner}" in names
+    ideal = [s for s in grid.setups if s.name.endswith("_ideal")]
+    assert all(s.overrides["world.gps"] == "ideal" for s in ideal) and len(ideal) == 27
+
+    # One real run per planner of the 2 m/s head-on with ideal information, then the report.
+    out = tmp_path / "sweep"
+    run_sweep(grid, out, repeat=1, jobs=1, progress=False, only=r"^ca2_v2_r10_.*_ideal$")
+    spec = importlib.util.spec_from_file_location(
+        "baselines_report", REPO / "tools" / "baselines_report.py"
+    )
+    assert spec is not None and spec.loader is not None
+    report = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(report)
+    assert report.main([str(out), "--per-setup"]) == 0
+    text = capsys.readouterr().out
+    rows = [line for line in text.splitlines() if line.startswith("| ca, ideal |")]
+    assert [r.split("|")[2].strip() for r in rows] == list(PLANNER_NAMES)
+    pf = next(r for r in rows if "potential-field" in r)
+    assert pf.split("|")[7].strip() == "0%" and pf.split("|")[8].strip() == "1"  # deadlocked
+    ft = next(r for r in rows if "force-torque" in r)
+    assert ft.split("|")[7].strip() == "100%"
+    assert (out / "baselines.png").stat().st_size > 10_000
