@@ -28,7 +28,9 @@ Grid file (TOML). Paths are relative to the grid file::
     x = "max_speed_mps"          # a behaviour key, or "setup" (one category per setup)
     series = "reaction_distance_m"   # a behaviour key or "" (no series)
 
-Overrides: a plain key (a behaviour key such as ``max_speed_mps``) is set in the
+Overrides: a plain key (a behaviour key such as ``max_speed_mps``, or ``planner``, so
+``vary = { planner = ["force-torque", "orca", "potential-field"] }`` compares the
+planners on one scenario: scenarios/grids/baselines.toml) is set in the
 scenario's ``[defaults]`` and in every ``[[uav]]`` table that sets it, so the whole
 setup flies with that value; ``name`` and ``duration_limit_s`` are top-level keys; a
 dotted key (``world.packet_loss``) is a path into the scenario. A setup with
