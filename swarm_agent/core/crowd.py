@@ -122,7 +122,8 @@ def gaps(
         dy = qy - py
         age = nb.age_s
         stray = half_accel * age * age
-        widest = base + _SQRT2 * nb.gps_hacc_m + stray  # ≥ the margin below
+        nb_hacc = own_hacc if nb.gps_hacc_m is None else nb.gps_hacc_m
+        widest = base + _SQRT2 * nb_hacc + stray  # ≥ the margin below
         # Goals too close for both: the lower id has the right of way (see above).
         goal = nb.goal_ne
         conflict = (
@@ -138,7 +139,7 @@ def gaps(
         cap = (vmax + math.hypot(wx, wy)) * age
         if stray > cap:
             stray = cap
-        margin = ds + _SQRT2 * math.hypot(own_hacc, nb.gps_hacc_m) + stray
+        margin = ds + _SQRT2 * math.hypot(own_hacc, nb_hacc) + stray
         if own_down is not None and nb.down_m is not None:
             dz = nb.down_m - own_down
             d = math.sqrt(h * h + dz * dz)

@@ -70,8 +70,8 @@ class NeighbourEstimate:
     distance_m: float
     """‖d_j^e‖."""
     goal_ne: Vec2 | None = None
-    gps_hacc_m: float = 0.0
-    """The GPS accuracy (1σ) the neighbour reported."""
+    gps_hacc_m: float | None = None
+    """The GPS accuracy (1σ) the neighbour reported; None when unknown."""
     age_s: float = 0.0
     """How old the neighbour's position is: ``now − position_time_s`` (≥ 0)."""
     down_m: float | None = None

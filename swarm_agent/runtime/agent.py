@@ -33,7 +33,8 @@ from swarm_agent.core.mission import (
 )
 from swarm_agent.core.neighbour_table import NeighbourTable, neighbour_state_from_flocam
 from swarm_agent.core.neighbours import Vec3
-from swarm_agent.core.planner import Decision, decide
+from swarm_agent.core.planner import Decision
+from swarm_agent.core.planners import plan
 from swarm_agent.radios.base import Radio, RadioError
 from swarm_agent.runtime.base_station import BASE_STATION_ID
 from swarm_agent.runtime.config import AgentConfig
@@ -641,7 +642,7 @@ class Agent:
             silent_growth_mps=SILENT_GROWTH_SHARE * self.params.max_speed_mps,
         )
         goal = self.mission.current_goal
-        d = decide(own, goal, estimates, self.params, now)
+        d = plan(own, goal, estimates, self.params, now)
         block = self.goal_watch.update(
             now, goal, self.cfg.flock, estimates, d.arrived, d.goal_distance_m
         )
