@@ -3,8 +3,9 @@
 The seed's avoidance only turns. In traffic that is not enough, so after the SPEC §3/§5
 direction is chosen this guard bounds how far and how fast the UAV may fly along it:
 for every other UAV near enough to matter, the free gap (distance minus the safety
-distance, the GPS 2σ of both, and how far the neighbour may have strayed from its
-dead-reckoned track since its last message) is shared between the two UAVs, and the
+distance, 3σ of the GPS error of that distance, and how far the neighbour may have
+strayed from its dead-reckoned track since its last message) is shared between the two
+UAVs, and the
 UAV flies no faster than lets it stop inside its share (its braking distance under the
 SPEC §8 limits plus what it covers during the control latency). When the direction the
 seed's rules chose is blocked this way, the UAV first turns further right — the sense
@@ -111,7 +112,7 @@ def gaps(
     tol = params.goal_tolerance_m
     vmax = params.max_speed_mps
     out: list[Gap] = []
-    base = ds + _SQRT2 * own_hacc
+    base = ds + _GPS_K * own_hacc
     half_accel = 0.5 * accel
     beyond = reach_m / GAP_SHARE
     for nb in neighbours:
@@ -121,9 +122,9 @@ def gaps(
         dx = qx - px
         dy = qy - py
         age = nb.age_s
-        stray = half_accel * age * age
+        stray = half_accel * age * age + VELOCITY_ERROR_MPS * age
         nb_hacc = own_hacc if nb.gps_hacc_m is None else nb.gps_hacc_m
-        widest = base + _SQRT2 * nb_hacc + stray  # ≥ the margin below
+        widest = base + _GPS_K * nb_hacc + stray  # ≥ the margin below
         # Goals too close for both: the lower id has the right of way (see above).
         goal = nb.goal_ne
         conflict = (
@@ -139,7 +140,7 @@ def gaps(
         cap = (vmax + math.hypot(wx, wy)) * age
         if stray > cap:
             stray = cap
-        margin = ds + _SQRT2 * math.hypot(own_hacc, nb_hacc) + stray
+        margin = ds + _GPS_K * math.hypot(own_hacc, nb_hacc) + stray
         if own_down is not None and nb.down_m is not None:
             dz = nb.down_m - own_down
             d = math.sqrt(h * h + dz * dz)
@@ -178,9 +179,15 @@ def gaps(
     return out
 
 
-#: 2σ of the error of a distance between two GPS fixes whose horizontal accuracies are
-#: DRMS figures h1, h2 (per axis σ = h/√2): 2·sqrt((h1² + h2²)/2) = √2·hypot(h1, h2).
-_SQRT2 = math.sqrt(2.0)
+#: The GPS term of the margin: 3σ of the error of a distance between two GPS fixes whose
+#: horizontal accuracies are DRMS figures h1, h2 (per axis σ = h/√2): 3·hypot(h1, h2)/√2.
+#: 3σ, not 2σ: a crowd run has hundreds of close encounters, and 2σ (2.3 % one-sided)
+#: let a pair through in random traffic of 24 (4.3 m).
+GPS_SIGMAS = 3.0
+_GPS_K = GPS_SIGMAS / math.sqrt(2.0)
+#: Velocity error of a GPS fix (SPEC §8: 2σ ±0.42 m/s): a neighbour's dead-reckoned
+#: position drifts by this much per second of age.
+VELOCITY_ERROR_MPS = 0.42
 
 #: Mission states in which a UAV no longer claims its goal (LANDING is still airborne
 #: there, but its height is in the gap), by value: LANDING, DONE.

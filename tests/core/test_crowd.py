@@ -122,9 +122,12 @@ def test_old_information_and_poor_gps_widen_the_margin() -> None:
     fresh = crowd.gaps((0.0, 0.0), None, 1.0, [nb(2, (12.0, 0.0))], P, 100.0)[0]
     old = crowd.gaps((0.0, 0.0), None, 1.0, [nb(2, (12.0, 0.0), age=1.0)], P, 100.0)[0]
     poor = crowd.gaps((0.0, 0.0), None, 1.0, [nb(2, (12.0, 0.0), hacc=3.0)], P, 100.0)[0]
-    assert fresh.margin_m == pytest.approx(5.0 + math.sqrt(2.0) * math.hypot(1.0, 1.0))
-    assert old.margin_m == pytest.approx(fresh.margin_m + 0.5 * P.max_accel_mps2)
-    assert poor.margin_m == pytest.approx(5.0 + math.sqrt(2.0) * math.hypot(1.0, 3.0))
+    k = crowd.GPS_SIGMAS / math.sqrt(2.0)
+    assert fresh.margin_m == pytest.approx(5.0 + k * math.hypot(1.0, 1.0))
+    assert old.margin_m == pytest.approx(
+        fresh.margin_m + 0.5 * P.max_accel_mps2 + crowd.VELOCITY_ERROR_MPS
+    )
+    assert poor.margin_m == pytest.approx(5.0 + k * math.hypot(1.0, 3.0))
     assert old.allowed_m < fresh.allowed_m and poor.allowed_m < fresh.allowed_m
 
 
