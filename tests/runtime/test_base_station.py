@@ -57,7 +57,8 @@ def test_start_is_repeated_until_a_uav_that_missed_it_confirms() -> None:
             _agent(1, (0.0, 0.0), (60.0, 0.0), medium, auto_start=False),
             _agent(2, (0.0, 30.0), (60.0, 30.0), medium, auto_start=False),
         ]
-        base = BaseStation(MemoryRadio(medium, BASE_STATION_ID), KEYRING, wall=_wall)
+        # Not relayed (hop limit 0): only the base station's own repeats reach uav 2.
+        base = BaseStation(MemoryRadio(medium, BASE_STATION_ID), KEYRING, wall=_wall, hop_limit=0)
         return await _hover_then(
             agents, base, lambda: base.command(msg.Command.START, expect={1, 2}, repeat=1)
         )
@@ -69,6 +70,28 @@ def test_start_is_repeated_until_a_uav_that_missed_it_confirms() -> None:
     assert report.describe(1).startswith("uav 1: AT_START -> FLYING (changed; confirmed after")
     assert "confirmed" in report.describe(2) and "NOT" not in report.describe(2)
     assert report.elapsed_s < 10.0
+
+
+def test_a_uav_that_hears_only_the_relayed_copy_confirms_too() -> None:
+    # The same loss, the default hop limit: uav 1 relays the first START, uav 2 acts on
+    # that copy, and its broadcast state confirms it — no repeat of the base needed.
+    medium = MemoryMedium(loss_fn=LoseFirstCommands(uav=2, n=4))
+
+    async def scenario() -> tuple[CommandReport, list[Agent]]:
+        agents = [
+            _agent(1, (0.0, 0.0), (60.0, 0.0), medium, auto_start=False),
+            _agent(2, (0.0, 30.0), (60.0, 30.0), medium, auto_start=False),
+        ]
+        base = BaseStation(MemoryRadio(medium, BASE_STATION_ID), KEYRING, wall=_wall)
+        report = await _hover_then(
+            agents, base, lambda: base.command(msg.Command.START, expect={1, 2}, repeat=1)
+        )
+        return report, agents
+
+    report, agents = run_virtual(scenario())
+    assert report.ok, report
+    assert report.frames_sent < 5
+    assert agents[0].relay.relayed >= 1
 
 
 def test_a_uav_that_never_answers_is_named_and_the_command_not_confirmed() -> None:

@@ -211,7 +211,12 @@ def test_a_simulated_run_reports_the_channel_and_is_deterministic() -> None:
     radio = a["radio"]
     assert radio["channel"] == "shared"
     # 4 UAVs at 1 Hz, 2.85 ms each: about 1.1 % of the channel while they all fly.
-    assert radio["transmitted"] == radio["frames"]
+    # Every frame got on air, but for the UAVs' last farewell (DONE) frames, which may
+    # still wait for their 0–20 ms host delay when the run ends.
+    assert radio["frames"] - 4 <= radio["transmitted"] <= radio["frames"]
     assert 0.005 < radio["channel_busy_share"] <= 4 * airtime_s(66) * 1.01
-    assert radio["lost_collision"] == radio["lost_cca"] == 0
+    # Few overlaps: the UAVs relay START and LAND within the same 50 ms (command relay),
+    # and a frame and its relayed copies can collide at a receiver; FLOCAMs rarely do.
+    assert radio["lost_cca"] == 0
+    assert radio["lost_collision"] <= 0.02 * radio["delivered"]
     assert a["all_reached"]
