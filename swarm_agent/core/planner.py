@@ -45,6 +45,7 @@ __all__ = [
     "VECTORISE_THRESHOLD",
     "Decision",
     "RiskyNeighbour",
+    "check_inputs",
     "decide",
     "risk",
 ]
@@ -242,15 +243,9 @@ def decide(
     the numpy (True) or pure-python (False) path; None picks by size.
     Raises ValueError on non-finite own state, goal or flock-member estimates.
     """
+    check_inputs(own, goal_ne)
     px, py = own.position_ne
-    vx, vy = own.velocity_ne
     gx, gy = goal_ne
-    if not (math.isfinite(px) and math.isfinite(py)):
-        raise ValueError(f"own.position_ne: must be finite, got {own.position_ne!r}")
-    if not (math.isfinite(vx) and math.isfinite(vy)):
-        raise ValueError(f"own.velocity_ne: must be finite, got {own.velocity_ne!r}")
-    if not (math.isfinite(gx) and math.isfinite(gy)):
-        raise ValueError(f"goal_ne: must be finite, got {goal_ne!r}")
 
     tgx = gx - px
     tgy = gy - py
@@ -486,6 +481,18 @@ def _reach_m(params: BehaviourParams) -> float:
 def _reach(vmax: float, accel: float, jerk: float, period_s: float) -> float:
     stop = braking_distance_m(vmax, accel, jerk) + vmax * crowd.LATENCY_S
     return max(stop, braking_distance_m(vmax, accel, jerk) + vmax * period_s)
+
+
+def check_inputs(own: OwnState, goal_ne: Vec2) -> None:
+    """ValueError naming the first non-finite one of own position, velocity and goal
+    (every planner's precondition)."""
+    for name, v in (
+        ("own.position_ne", own.position_ne),
+        ("own.velocity_ne", own.velocity_ne),
+        ("goal_ne", goal_ne),
+    ):
+        if not (math.isfinite(v[0]) and math.isfinite(v[1])):
+            raise ValueError(f"{name}: must be finite, got {v!r}")
 
 
 def _scaled_unit(v: Vec2, k: float) -> Vec2:

@@ -27,7 +27,7 @@ from collections.abc import Sequence
 from swarm_agent.core.distances import flight_step_m
 from swarm_agent.core.neighbours import NeighbourEstimate, OwnState, Vec2
 from swarm_agent.core.params import BehaviourParams
-from swarm_agent.core.planner import Decision, RiskyNeighbour, risk
+from swarm_agent.core.planner import Decision, RiskyNeighbour, check_inputs, risk
 from swarm_agent.core.vec import EPS, ZERO, unit
 
 __all__ = ["EQUILIBRIUM_SHARE", "MIN_FORCE", "MIN_SPEED_MPS", "decide_potential_field", "gain"]
@@ -61,13 +61,9 @@ def decide_potential_field(
     now: float,
 ) -> Decision:
     """One potential-field step (module docstring). Raises ValueError on non-finite input."""
+    check_inputs(own, goal_ne)
     px, py = own.position_ne
     gx, gy = goal_ne
-    for name, v in (("own.position_ne", own.position_ne), ("own.velocity_ne", own.velocity_ne)):
-        if not (math.isfinite(v[0]) and math.isfinite(v[1])):
-            raise ValueError(f"{name}: must be finite, got {v!r}")
-    if not (math.isfinite(gx) and math.isfinite(gy)):
-        raise ValueError(f"goal_ne: must be finite, got {goal_ne!r}")
     ds = params.safety_distance_m
     dr = params.reaction_distance_m
     rho0 = ds + dr
