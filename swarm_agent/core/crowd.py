@@ -127,10 +127,8 @@ def gaps(
         widest = base + _GPS_K * nb_hacc + stray  # ≥ the margin below
         # Goals too close for both: the lower id has the right of way (see above).
         goal = nb.goal_ne
-        conflict = (
-            own_goal is not None and goal is not None and (math.dist(own_goal, goal) < widest + tol)
-        )
-        if not conflict:
+        goal_gap = math.inf if own_goal is None or goal is None else math.dist(own_goal, goal)
+        if goal_gap >= widest + tol:
             # Quick reject: even the widest margin leaves this one out of reach.
             far = widest + beyond
             if dx * dx + dy * dy > far * far:
@@ -147,7 +145,7 @@ def gaps(
         else:
             d = h
         share = GAP_SHARE
-        if conflict and nb.goal_ne is not None and math.dist(own_goal, nb.goal_ne) < margin + tol:  # type: ignore[arg-type]
+        if goal_gap < margin + tol:
             share = PRIORITY_SHARE if own_id < nb.id else 1.0 - PRIORITY_SHARE
             if own_id > nb.id and nb.mission_state not in _DOWN:
                 # Keep clear of its goal until it has landed there.
@@ -325,17 +323,13 @@ def guard(
     if hit is not None:
         # Braking now is what still stops it inside its share: brake, hold here.
         return Guard(direction, 0.0, 0.0, hit.id, 0.0, 0.0)
-    late: Gap | None = None
     vmax = params.max_speed_mps
     accept = ACCEPT_SPEED_SHARE * vmax
     if accept > speed_mps:
         accept = speed_mps
     free0, who0 = free_distance(gs, direction)
     v0 = min(speed_mps, stop_speed(free0, params))
-    if late is not None and direction[0] * late.ux + direction[1] * late.uy > 1e-6:
-        v0 = 0.0
-        who0 = late.id
-    best = Guard(direction, v0, min(step_m, free0) if v0 > 0.0 else 0.0, who0, 0.0, free0)
+    best = Guard(direction, v0, min(step_m, free0), who0, 0.0, free0)
     if v0 >= accept:
         return best
     n_steps = int(MAX_EXTRA_TURN_DEG // TURN_STEP_DEG)
@@ -344,8 +338,6 @@ def guard(
         d = rot_right(direction, math.radians(turn))
         if forward is not None and d[0] * forward[0] + d[1] * forward[1] < 0.0:
             break  # further right only turns further back
-        if late is not None and d[0] * late.ux + d[1] * late.uy > 1e-6:
-            continue
         free, who = free_distance(gs, d)
         v = min(speed_mps, stop_speed(free, params))
         if v >= accept:

@@ -48,6 +48,7 @@ __all__ = [
     "check_inputs",
     "decide",
     "risk",
+    "straight_to_goal",
 ]
 
 #: A flock member limits the flight step (4.33–4.36) only when it is ahead by more than
@@ -493,6 +494,16 @@ def check_inputs(own: OwnState, goal_ne: Vec2) -> None:
     ):
         if not (math.isfinite(v[0]) and math.isfinite(v[1])):
             raise ValueError(f"{name}: must be finite, got {v!r}")
+
+
+def straight_to_goal(
+    position: Vec2, goal: Vec2, f_goal: Vec2, goal_distance: float, step: float
+) -> tuple[Vec2, float]:
+    """The waypoint and step of a UAV that flies straight at its goal: one flight step
+    along ``f_goal``, or the goal itself when it is that close (the baselines' free way)."""
+    if goal_distance <= step:
+        return goal, goal_distance
+    return (position[0] + step * f_goal[0], position[1] + step * f_goal[1]), step
 
 
 def _scaled_unit(v: Vec2, k: float) -> Vec2:

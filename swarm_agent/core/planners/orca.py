@@ -45,7 +45,13 @@ from typing import NamedTuple
 from swarm_agent.core.distances import flight_step_m
 from swarm_agent.core.neighbours import NeighbourEstimate, OwnState, Vec2
 from swarm_agent.core.params import BehaviourParams
-from swarm_agent.core.planner import Decision, RiskyNeighbour, check_inputs, risk
+from swarm_agent.core.planner import (
+    Decision,
+    RiskyNeighbour,
+    check_inputs,
+    risk,
+    straight_to_goal,
+)
 from swarm_agent.core.vec import EPS, ZERO, unit
 
 __all__ = [
@@ -353,11 +359,7 @@ def decide_orca(
     if not changed:
         direction = f_goal
         speed = v_max
-        if goal_distance <= step:
-            waypoint: Vec2 = (gx, gy)
-            step = goal_distance
-        else:
-            waypoint = (px + step * f_goal[0], py + step * f_goal[1])
+        waypoint, step = straight_to_goal((px, py), (gx, gy), f_goal, goal_distance, step)
     elif speed < MIN_SPEED_MPS:
         direction = ZERO
         waypoint = (px, py)

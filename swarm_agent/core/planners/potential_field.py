@@ -27,7 +27,13 @@ from collections.abc import Sequence
 from swarm_agent.core.distances import flight_step_m
 from swarm_agent.core.neighbours import NeighbourEstimate, OwnState, Vec2
 from swarm_agent.core.params import BehaviourParams
-from swarm_agent.core.planner import Decision, RiskyNeighbour, check_inputs, risk
+from swarm_agent.core.planner import (
+    Decision,
+    RiskyNeighbour,
+    check_inputs,
+    risk,
+    straight_to_goal,
+)
 from swarm_agent.core.vec import EPS, ZERO, unit
 
 __all__ = ["EQUILIBRIUM_SHARE", "MIN_FORCE", "MIN_SPEED_MPS", "decide_potential_field", "gain"]
@@ -102,11 +108,7 @@ def decide_potential_field(
     if not risky:
         direction = f_goal
         speed = v_max
-        if goal_distance <= step:
-            waypoint: Vec2 = (gx, gy)
-            step = goal_distance
-        else:
-            waypoint = (px + step * f_goal[0], py + step * f_goal[1])
+        waypoint, step = straight_to_goal((px, py), (gx, gy), f_goal, goal_distance, step)
     elif f < MIN_FORCE:
         direction = ZERO
         waypoint = (px, py)
