@@ -313,16 +313,19 @@ def compute_metrics(
     np.minimum.at(uav_min, j, pair_min)
     lengths = _path_lengths(pos, mask & traj.in_states((PATH_STATE,)))
 
-    violating = np.flatnonzero(pair_min < limit)
-    violations = [
-        {
-            "uavs": [ids[i[k]], ids[j[k]]],
-            "kind": "flock" if same_flock[k] else "safety",
-            "min_distance_m": float(pair_min[k]),
-            "limit_m": float(limit[k]),
-        }
-        for k in violating
-    ]
+    def pairs_under(minima: FloatArray) -> list[dict[str, Any]]:
+        """The pairs whose closest approach in ``minima`` is under their limit."""
+        return [
+            {
+                "uavs": [ids[i[k]], ids[j[k]]],
+                "kind": "flock" if same_flock[k] else "safety",
+                "min_distance_m": float(minima[k]),
+                "limit_m": float(limit[k]),
+            }
+            for k in np.flatnonzero(minima < limit)
+        ]
+
+    violations = pairs_under(pair_min)
 
     uavs = []
     for col, u in enumerate(ids):
@@ -355,20 +358,12 @@ def compute_metrics(
 
     air = airborne_mask(traj)
     air_min = _pair_minima(pos, air, i, j)
-    air_violating = np.flatnonzero(air_min < limit)
+    air_violations = pairs_under(air_min)
     airborne = {
         "min_distance_m": _opt(air_min.min()) if air_min.size else None,
         "min_distance_other_m": (_opt(air_min[~same_flock].min()) if np.any(~same_flock) else None),
-        "safety_violations": int(air_violating.size),
-        "violations": [
-            {
-                "uavs": [ids[i[k]], ids[j[k]]],
-                "kind": "flock" if same_flock[k] else "safety",
-                "min_distance_m": float(air_min[k]),
-                "limit_m": float(limit[k]),
-            }
-            for k in air_violating
-        ],
+        "safety_violations": len(air_violations),
+        "violations": air_violations,
     }
 
     return {

@@ -950,9 +950,7 @@ def summarise(
                 "min_distance_flock_m": _ci(r["min_distance_flock_m"] for r in ok),
                 "flock_offset_mean_m": _ci(r["flock_offset_mean_m"] for r in ok),
                 "flock_offset_std_m": _ci(r["flock_offset_std_m"] for r in ok),
-                "violation_share": (
-                    sum(1 for r in ok if (r["safety_violations"] or 0) > 0) / n_ok if n_ok else None
-                ),
+                "violation_share": _share_with(ok, "safety_violations"),
                 "unfinished_share": (n_ok - len(finished)) / n_ok if n_ok else None,
                 "all_reached_share": len(finished) / n_ok if n_ok else None,
                 "safety_pairs_per_run": _ci(r["safety_pairs"] for r in ok),
@@ -964,9 +962,7 @@ def summarise(
                 "time_ratio_max": _max(r["time_ratio_max"] for r in ok),
                 "airborne_pairs_per_run": _ci(r["airborne_pairs"] for r in ok),
                 "airborne_pairs_max": _max(r["airborne_pairs"] for r in ok),
-                "airborne_violation_share": (
-                    sum(1 for r in ok if (r["airborne_pairs"] or 0) > 0) / n_ok if n_ok else None
-                ),
+                "airborne_violation_share": _share_with(ok, "airborne_pairs"),
                 "airborne_closest_m": _min(r["airborne_min_m"] for r in ok),
                 "airborne_closest_other_m": _min(r["airborne_min_other_m"] for r in ok),
                 "channel_busy_share": _ci(r["channel_busy_share"] for r in ok),
@@ -978,6 +974,11 @@ def summarise(
             }
         )
     return out
+
+
+def _share_with(rows: Sequence[Mapping[str, Any]], count: str) -> float | None:
+    """Share of ``rows`` whose ``count`` column is above 0 (None without rows)."""
+    return sum(1 for r in rows if (r[count] or 0) > 0) / len(rows) if rows else None
 
 
 _SUMMARY_STATS = (
