@@ -46,6 +46,12 @@ def _ci(stat: dict[str, Any] | None, digits: int) -> str:
     return f"{stat['mean']:.{digits}f} ± {half:.{digits}f}"
 
 
+def _worst(stat: dict[str, Any] | None, closest: float | None, digits: int) -> str:
+    """Mean ± half-width, and the worst run's (smallest) value beside it."""
+    text = _ci(stat, digits)
+    return text if closest is None else f"{text} (worst {closest:.{digits}f})"
+
+
 def _share(x: float | None) -> str:
     return "—" if x is None else f"{round(100.0 * x)}%"
 
@@ -59,8 +65,8 @@ def tables(setups: list[dict[str, Any]]) -> str:
     fl = [s for s in setups if s["group"] in ("fl2", "fl3")]
     fca = [s for s in setups if s["group"].startswith("fca")]
     out = [
-        "| setup | v | d_reaction | mission time (s) | ideal | min distance (m) | violations "
-        "| dissertation |",
+        "| setup | v | d_reaction | mission time (s) | ideal | min distance (m), worst run "
+        "| violations | dissertation |",
         "| --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for s in ca:
@@ -69,12 +75,13 @@ def tables(setups: list[dict[str, Any]]) -> str:
         out.append(
             f"| {s['group']} | {_num(v)} | {_num(p['reaction_distance_m'])} "
             f"| {_ci(s['mission_time_s'], 1)} | {IDEAL.get(s['group'], {}).get(v, '')} "
-            f"| {_ci(s['min_distance_m'], 2)} | {_share(s['violation_share'])} "
+            f"| {_worst(s['min_distance_m'], s.get('closest_m'), 2)} "
+            f"| {_share(s['violation_share'])} "
             f"| {SEED.get(s['setup'], '')} |"
         )
     out += [
         "",
-        "| setup | v | flock range | mission time (s) | min distance in flock (m) "
+        "| setup | v | flock range | mission time (s) | min distance in flock (m), worst run "
         "| flock offset mean (m) | offset std (m) | violations (< 2 m) | dissertation |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
@@ -82,21 +89,24 @@ def tables(setups: list[dict[str, Any]]) -> str:
         p = s["params"]
         out.append(
             f"| {s['group']} | {_num(p['max_speed_mps'])} | {_num(p['flock_range_m'])} "
-            f"| {_ci(s['mission_time_s'], 1)} | {_ci(s['min_distance_flock_m'], 2)} "
+            f"| {_ci(s['mission_time_s'], 1)} "
+            f"| {_worst(s['min_distance_flock_m'], s.get('closest_m'), 2)} "
             f"| {_ci(s['flock_offset_mean_m'], 2)} | {_ci(s['flock_offset_std_m'], 2)} "
             f"| {_share(s['violation_share'])} | {SEED.get(s['setup'], '')} |"
         )
     out += [
         "",
-        "| setup | v | mission time (s) | min distance single↔flock / between flocks (m) "
-        "| inside flocks (m) | flock offset mean / std (m) | violations | dissertation |",
+        "| setup | v | mission time (s) "
+        "| min distance single↔flock / between flocks (m), worst run | inside flocks (m) "
+        "| flock offset mean / std (m) | violations | dissertation |",
         "| --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for s in fca:
         p = s["params"]
         out.append(
             f"| {s['setup']} | {_num(p['max_speed_mps'])} | {_ci(s['mission_time_s'], 1)} "
-            f"| {_ci(s['min_distance_other_m'], 2)} | {_ci(s['min_distance_flock_m'], 2)} "
+            f"| {_worst(s['min_distance_other_m'], s.get('closest_other_m'), 2)} "
+            f"| {_ci(s['min_distance_flock_m'], 2)} "
             f"| {_ci(s['flock_offset_mean_m'], 2)} / {_ci(s['flock_offset_std_m'], 2)} "
             f"| {_share(s['violation_share'])} | {SEED.get(s['setup'], '')} |"
         )
