@@ -204,6 +204,7 @@ class _Module:
         self.decoder = FrameDecoder(escaped=escaped)
         self.pending = bytearray()
         self.plugged = True
+        self.air_until = 0.0  # when this module's last frame on the shared channel ends
         self.sh = SERIAL_HIGH
         self.sl = 0x41A7_0000 + index + 1
         self.params: dict[str, bytes] = {
@@ -275,7 +276,8 @@ class XBeeEmulator:
     makes the modules share one channel of that rate: each frame occupies it for its
     payload plus ``AIR_OVERHEAD_BYTES``, frames are sent one after the other, arrive when
     their transmission ends, and one that would wait longer than ``MAX_CSMA_WAIT_S``
-    for the channel fails with a CCA-failure status. Every frame a module sends to
+    behind its own module's earlier frames fails with a CCA-failure status (contention
+    is fair: a flooding module fills its own queue, not everyone's). Every frame a module sends to
     its host leaves ``latency_s`` after its cause, as a real module needs air and
     processing time; with no delay at all, digi-xbee's synchronous requests (AT commands
     on open) sometimes miss their answer and sleep their whole timeout.
@@ -569,14 +571,21 @@ class XBeeEmulator:
         air_s = 0.0
         if self.air_kbps is not None:
             now = time.monotonic()
-            start = max(now, self._air_free)
-            if start - now > MAX_CSMA_WAIT_S:
+            # CSMA-CA is fair between contenders: after each frame every waiting module
+            # backs off at random, so a module that floods the channel loses as many
+            # contentions as it wins and its own queue is what fills up. A frame fails
+            # its clear-channel assessment when this module's own frames still ahead
+            # of it would hold it longer than the backoffs allow; another module's
+            # backlog only delays it.
+            if m.air_until - now > MAX_CSMA_WAIT_S:
                 self.stats.air_busy += 1
                 self._status(m, frame_id, TX_CCA_FAILURE, extended)
                 return
+            start = max(now, self._air_free)
             self._air_free = start + (len(payload) + AIR_OVERHEAD_BYTES) * 8 / (
                 self.air_kbps * 1000.0
             )
+            m.air_until = self._air_free
             air_s = self._air_free - now
         if broadcast:
             targets: Iterable[_Module] = (o for o in self._modules if o is not m)

@@ -114,14 +114,17 @@ def test_four_agents_fly_the_crossing_through_a_flood(when: str, tmp_path: Path)
         _wait(lambda: all("AT_START" in _states(p) for p in log_paths), 90, "all four AT_START")
         t_start = time.monotonic()
         if when == "during_start":
+            flood_t0 = time.monotonic()
             flood = _flooder(port)
             time.sleep(0.5)
         base = _base_start(port, key)
         if when == "mid_flight":
             time.sleep(3.0)
+            flood_t0 = time.monotonic()
             flood = _flooder(port)
         assert flood is not None
         flood_out, _ = flood.communicate(timeout=60)
+        flood_t1 = time.monotonic()  # the agents' log times are this same clock (Linux)
         flooded = json.loads(flood_out.strip().splitlines()[-1])
         for a in agents:
             a.wait(timeout=120)
@@ -156,7 +159,12 @@ def test_four_agents_fly_the_crossing_through_a_flood(when: str, tmp_path: Path)
         summaries += len(rejected)
         times = [r["t"] for r in rejected]
         assert all(b - a >= 0.95 for a, b in itertools.pairwise(times))
-        assert len(rejected) <= FLOOD_S + 3
+        # One summary a second while the flood lasts (as the flooder process really ran,
+        # which a loaded machine stretches), and they stop when it stops; the summaries
+        # before it are the base station's repeated START refused as replays.
+        during = [t for t in times if t >= flood_t0]
+        assert len(during) <= (flood_t1 - flood_t0) + 3, (during, flood_t0, flood_t1)
+        assert all(t <= flood_t1 + 5.0 for t in during), (during, flood_t1)
         stop = next(r for r in records if r["event"] == "agent_stop")
         assert stop["radio"]["kernel_dropped"] > 0  # the flood reached the socket
         expiries = sum(len(r["ids"]) for r in records if r["event"] == "neighbours_expired")

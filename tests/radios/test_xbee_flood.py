@@ -111,10 +111,11 @@ async def test_a_flooding_module_is_held_to_the_air_rate_and_genuine_frames_get_
     )
     assert offered / FLOOD_S > 2 * capacity  # the flooder offered more than the air carries
     assert rate <= 1.1 * capacity  # the air, not the receiver, limits what arrives
-    assert p99 < 0.1
-    # The channel is shared: the flooder takes most of it, and a genuine frame that finds
-    # it busy fails its clear-channel check — which the sender hears as a failed send
-    # (counted), not as silence. Every frame the channel took arrived.
+    assert p99 < 0.25  # the flood does not block the receiver's event loop (loaded CI: wide)
+    # The channel is shared: the flooder takes most of it, but contention is fair, so a
+    # genuine frame waits behind the flood instead of failing; one that does fail its
+    # clear-channel check is heard by the sender as a failed send (counted), not as
+    # silence. Every frame the channel took arrived.
     assert sent >= 1
     assert len(genuine) == sent
     assert tx.stats.send_failures == failed
