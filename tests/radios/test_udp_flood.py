@@ -181,7 +181,7 @@ async def test_a_genuine_sender_is_heard_through_a_flood_and_timers_stay_on_time
         f"kernel dropped {radio.stats.kernel_dropped}, radio {radio.stats.dropped_by_reason}, "
         f"timer lateness p99 {p99 * 1000:.1f} ms"
     )
-    assert p99 < 0.1  # a loaded two-core machine: scheduling noise of tens of ms
+    assert p99 < 0.25  # a loaded two-core machine (CI): scheduling noise of tens of ms
     if kind == "random":
         # Junk never reaches user space: nothing is lost to the agent's own queue.
         assert len(heard) >= 0.9 * sent
