@@ -1,4 +1,5 @@
-"""``swarm-agent sweep GRID.toml``: fly a grid of scenarios × seeds in a process pool.
+"""``swarm-agent sweep GRID.toml``: fly a grid of scenarios × seeds in a process pool
+(or on a Dask cluster with ``--cluster``).
 
 Writes ``OUT/runs.csv`` (one row per run, resumable), ``OUT/summary.csv``,
 ``OUT/summary.json`` and the summary figures; see ``swarm_agent.sim.sweep`` for the
@@ -50,6 +51,28 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("--figures", action="store_true", help="with --keep-runs: per-run figures too")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--cluster",
+        metavar="ADDRESS",
+        help=(
+            "run on a Dask cluster: tcp://HOST:PORT of a running `dask scheduler`, or "
+            "'local' for a LocalCluster of --jobs workers (needs the 'cluster' extra)"
+        ),
+    )
+    p.add_argument(
+        "--batch",
+        type=int,
+        default=None,
+        metavar="N",
+        help="with --cluster: runs per Dask task (default 4)",
+    )
+    p.add_argument(
+        "--cluster-timeout",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="with --cluster: seconds to wait for the scheduler (default 10)",
+    )
     p.set_defaults(func=run)
 
 
@@ -65,6 +88,10 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--jobs must be ≥ 1, got {args.jobs}")
     if Path(args.out).exists() and not Path(args.out).is_dir():
         raise UsageError(f"--out {args.out}: exists and is not a directory")
+    if args.batch is not None and (args.cluster is None or args.batch < 1):
+        raise UsageError(f"--batch {args.batch}: needs --cluster and must be ≥ 1")
+    if args.cluster_timeout <= 0:
+        raise UsageError(f"--cluster-timeout must be > 0, got {args.cluster_timeout}")
     if args.figures and not args.keep_runs:
         raise UsageError("--figures needs --keep-runs (figures are written per run)")
     try:
@@ -79,6 +106,9 @@ def run(args: argparse.Namespace) -> int:
             figures=args.figures,
             progress=not args.no_progress and sys.stderr.isatty(),
             only=args.only,
+            cluster=args.cluster,
+            batch=args.batch,
+            cluster_timeout_s=args.cluster_timeout,
         )
     except GridError as exc:
         raise UsageError(str(exc)) from None

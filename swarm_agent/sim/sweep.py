@@ -84,6 +84,7 @@ import tomllib
 import traceback
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -773,13 +774,19 @@ def run_sweep(
     figures: bool = False,
     progress: bool = True,
     only: str | None = None,
+    cluster: str | None = None,
+    batch: int | None = None,
+    cluster_timeout_s: float = 10.0,
 ) -> SweepResult:
     """Fly every setup of ``grid`` ``repeat`` times; resumable; writes OUT/runs.csv etc.
 
     ``jobs`` worker processes (default: all cores); with ``jobs == 1`` runs in this
     process (then ``runner`` need not be picklable). ``keep_runs`` gives each run its
     own ``OUT/runs/<setup>/seed_<n>/`` for the runner's files (``figures`` asks it for
-    PNGs). ``only`` is a regular expression that setup names must match.
+    PNGs). ``only`` is a regular expression that setup names must match. ``cluster``
+    (``tcp://HOST:PORT`` or ``local``) flies the runs on a Dask cluster instead, in
+    batches of ``batch`` runs (see ``swarm_agent.sim.sweep_cluster``); the cluster is
+    reached before anything is written, so a bad address changes nothing.
     """
     out = Path(out_dir)
     repeat = repeat if repeat is not None else (grid.repeat or 30)
@@ -797,6 +804,49 @@ def run_sweep(
         setups = [s for s in setups if pattern.search(s.name)]
         if not setups:
             raise GridError(f"only: no setup name matches {only!r}")
+    with ExitStack() as stack:
+        client = None
+        if cluster is not None:
+            from swarm_agent.sim import sweep_cluster
+
+            if batch is not None and batch < 1:
+                raise GridError(f"batch must be ≥ 1, got {batch}")
+            try:
+                client = stack.enter_context(
+                    sweep_cluster.open_client(cluster, workers=jobs, timeout_s=cluster_timeout_s)
+                )
+            except sweep_cluster.ClusterError as exc:
+                raise GridError(str(exc)) from None
+        return _sweep(
+            grid,
+            out,
+            setups,
+            repeat,
+            seed_base,
+            jobs,
+            runner,
+            keep_runs,
+            figures,
+            progress,
+            client,
+            batch,
+        )
+
+
+def _sweep(
+    grid: Grid,
+    out: Path,
+    setups: Sequence[Setup],
+    repeat: int,
+    seed_base: int,
+    jobs: int,
+    runner: Runner,
+    keep_runs: bool,
+    figures: bool,
+    progress: bool,
+    client: Any,
+    batch: int | None,
+) -> SweepResult:
     out.mkdir(parents=True, exist_ok=True)
     _atomic_write(
         out / "sweep.json",
@@ -858,7 +908,19 @@ def run_sweep(
             # One write of a whole line: an interruption leaves at most a torn last line.
             os.write(fd, _csv_line(row).encode("utf-8"))
 
-        if jobs == 1 or len(tasks) <= 1:
+        if client is not None:
+            from swarm_agent.sim import sweep_cluster
+
+            with _progress(progress) as bar:
+                tid = bar.add_task(grid.name, total=len(tasks), failed=0)
+                sweep_cluster.run_batches(
+                    client,
+                    tasks,
+                    batch or sweep_cluster.DEFAULT_BATCH,
+                    record,
+                    lambda n: bar.update(tid, advance=n, failed=failed),
+                )
+        elif jobs == 1 or len(tasks) <= 1:
             with _progress(progress) as bar:
                 tid = bar.add_task(grid.name, total=len(tasks), failed=0)
                 for task in tasks:
