@@ -19,6 +19,7 @@ lint: install
 	$(VENV)/bin/ruff check swarm_agent tests bench tools
 	$(VENV)/bin/ruff format --check swarm_agent tests bench tools
 	$(VENV)/bin/mypy
+	$(VENV)/bin/lint-imports --no-cache
 
 test: lint
 	$(VENV)/bin/pytest -q

@@ -14,7 +14,6 @@ BENCHES = [
     "bench_planners",
     "bench_world",
     "bench_sim",
-    "bench_codec",
     "bench_fuzz",
 ]
 

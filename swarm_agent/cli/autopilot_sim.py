@@ -101,7 +101,9 @@ def run(args: argparse.Namespace) -> int:
         )
     except ValueError as exc:
         raise UsageError(str(exc)) from exc
-    _quiet_mavsdk(args.mavsdk_log)
+    from swarm_agent.vehicles.mavsdk_log import quiet_mavsdk
+
+    quiet_mavsdk(args.mavsdk_log)
     try:
         asyncio.run(_serve(AutopilotSim(config)))
     except OSError as exc:
@@ -134,17 +136,3 @@ async def _serve(sim: Any) -> None:
     else:
         ready.cancel()
     await task
-
-
-def _quiet_mavsdk(level_name: str) -> None:
-    """Route MAVSDK's log to stderr, dropping records below ``level_name``."""
-    from mavsdk import LogLevel, log_subscribe
-
-    lowest = LogLevel[level_name.upper()]
-
-    def handler(level: Any, message: str, file: str | None, line: int) -> bool:
-        if level >= lowest:
-            print(f"mavsdk {level.name.lower()}: {message}", file=sys.stderr)
-        return True
-
-    log_subscribe(handler)

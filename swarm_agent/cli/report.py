@@ -5,8 +5,6 @@ The folder's kind decides: ``runs.csv`` → sweep report; ``*.jsonl`` agent logs
 ``fleet collect`` folder, ``sim --logs``'s ``logs/``, ``run``'s log dir) → flight report;
 a ``base watch --log`` file (or a folder holding one and no agent logs) → flight report
 from what the ground heard. Flight reports also write the animated ``replay.html``.
-May import ``swarm_agent.sim.sweep``, ``swarm_agent.sim.flight_report`` and the
-standard library.
 """
 
 from __future__ import annotations

@@ -56,9 +56,9 @@ def run(args: argparse.Namespace) -> int:
     except (ConfigError, KeyFileError, ValueError) as exc:
         raise UsageError(str(exc)) from None
     if args.quiet and not profile.vehicle.is_sim:
-        from swarm_agent.cli.autopilot_sim import _quiet_mavsdk
+        from swarm_agent.vehicles.mavsdk_log import quiet_mavsdk
 
-        _quiet_mavsdk("warn")
+        quiet_mavsdk("warn")
     result = asyncio.run(_fly(cfg, vehicle, radio, keyring))
     print(
         f"uav {result.uav_id}: {result.final_state.name}, goals {result.reached_goals}/"

@@ -4,7 +4,6 @@
 Writes ``OUT/runs.csv`` (one row per run, resumable), ``OUT/summary.csv``,
 ``OUT/summary.json`` and the summary figures; see ``swarm_agent.sim.sweep`` for the
 grid file format. Exit 0 when every run completed, 1 when some run raised.
-May import ``swarm_agent.sim.sweep`` and the standard library.
 """
 
 from __future__ import annotations

@@ -1,8 +1,7 @@
 """Declarative configuration: mission profiles (one per UAV) and scenario files.
 
 Both are TOML, validated with pydantic on load; a bad file is a ``ConfigError``
-naming the file, the field and what is wrong. May import pydantic, pymap3d, the
-standard library and ``swarm_agent.core`` — never the runtime, radios or vehicles.
+naming the file, the field and what is wrong.
 """
 
 from swarm_agent.config.errors import ConfigError, Issue

@@ -2,7 +2,6 @@
 
 ``ConfigError`` names the file, the dotted field path and what is wrong, one line per
 problem: ``profiles/uav1.toml: behaviour.max_speed_mps: must be > 0 (got -1)``.
-May import the standard library and pydantic only.
 """
 
 from __future__ import annotations

@@ -7,8 +7,7 @@ problem is a ``ConfigError`` naming the file, the field and what is wrong, raise
 before anything connects. Relative paths resolve against the profile's directory.
 
 Also defines the pieces the scenario loader shares (``BehaviourKeys``, ``GeoPoint``,
-``NedPoint``). May import pydantic, pymap3d, the standard library and
-``swarm_agent.core.params`` — never the runtime, radios or vehicles.
+``NedPoint``).
 """
 
 from __future__ import annotations

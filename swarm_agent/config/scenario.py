@@ -25,8 +25,7 @@ without ``uav`` act on every UAV's receiver.
 ``load_scenario`` validates and raises ``ConfigError`` naming the file, the UAV
 (``uav[2] (id 3).goals``) and the field. Things that are legal but probably not
 meant (UAVs starting inside each other's safety distance, flock members with
-different goals) go to ``Scenario.warnings``. May import pydantic, the standard
-library, ``swarm_agent.core.params`` and ``swarm_agent.config``.
+different goals) go to ``Scenario.warnings``.
 """
 
 from __future__ import annotations

@@ -4,7 +4,6 @@ There is no TOML writer among the dependencies, and a profile holds only tables,
 strings, numbers, booleans and lists (of scalars, lists or inline tables). ``dump_toml``
 writes exactly that subset and checks its own output: it parses the text back and
 refuses to return anything that does not read as the same document.
-May import the standard library only.
 """
 
 from __future__ import annotations

@@ -23,15 +23,9 @@ from swarm_agent.core.neighbours import OwnState, Vec2
 
 __all__ = ["AUTOPILOT_LAG_S", "MAX_LEAD_S", "planning_lead_s", "predicted_own"]
 
-#: The autopilot's own share of the lag (s), added to the agent's. A setpoint takes
-#: effect at the next cycle of the position loop (the simulator's physics: 50 Hz), and a
-#: position controller plans its braking with a margin on the jerk limit (the
-#: simulator's: 90 %), so it starts braking 0.08, 0.21, 0.30 m (≈ 0.1 s of flight)
-#: before the physical braking distance the flight step counts, at 1, 2, 3 m/s.
-#: Measured with a lone UAV through the whole agent (ideal GPS, 20/28.28/40 m legs):
-#: 0 → cruise 1.2–3.9 % below max speed; 0.05 → within 0.7 %, arrival −2.7…0 % of
-#: d/v + v/a; 0.1 → exactly max speed, but 1 m/s legs arrive up to 3.2 % early (the
-#: 1 m goal tolerance ends the mission clock before the stop the ideal time counts).
+#: The autopilot's own share of the lag (s), added to the agent's: a setpoint acts at the
+#: next cycle of the position loop, whose braking plan keeps a margin on the jerk limit
+#: (docs/decisions.md, #12, with the measurement that chose 0.05 s).
 AUTOPILOT_LAG_S = 0.05
 
 #: The lead is never longer than this (s): telemetry older than that is a fault the

@@ -10,14 +10,7 @@ everybody else (another flock group, or none, or everybody when ``own.flock == 0
 *risky candidate* for collision avoidance. A UAV with ``own.flock != 0`` is *flocking*:
 it always runs the §5 combination, with or without members in range.
 
-The per-neighbour maths has a pure-python and a numpy path that give the same answer
-(up to floating-point rounding). Measured (bench/bench_planner.py), the numpy path never
-pays with :class:`NeighbourEstimate` objects as input: copying their fields into arrays
-costs as much as the python maths itself (≈0.4 µs per neighbour), on top of numpy's
-fixed ≈80 µs per call. So by default python is used at every size; see
-:data:`VECTORISE_THRESHOLD` and ``decide(vectorise=...)``.
-
-May import numpy, the standard library and ``swarm_agent.core`` only.
+The per-neighbour maths is plain Python (a numpy path never paid: docs/decisions.md).
 """
 
 from __future__ import annotations
@@ -27,8 +20,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any, NamedTuple
-
-import numpy as np
 
 from swarm_agent.core import crowd
 from swarm_agent.core.distances import braking_distance_m, flight_step_m
@@ -42,7 +33,6 @@ __all__ = [
     "BLOCKING_SIMILARITY",
     "SLIDE_SPEED_MPS",
     "SLIDE_STEP_SHARE",
-    "VECTORISE_THRESHOLD",
     "Decision",
     "RiskyNeighbour",
     "check_inputs",
@@ -67,26 +57,17 @@ REFLECTED_SPEED_FLOOR = 0.2
 #: A flock member ahead that blocks the flight step (4.33–4.36) to less than this share of
 #: the normal step is slid past: the UAV flies along the tangent of that member (its
 #: right-hand side when the member is dead ahead), which does not bring the two closer.
-#: Not while avoiding a collision: the tangent may point at the risky neighbour.
-#: Without it three members strung out in a file deadlock: the last is attracted to the
-#: leader (beyond the maximum flock distance) straight through the middle one, which
-#: blocks its step; the middle one is blocked by the leader; the leader waits for the
-#: last one (4.38). fl3 at 2 m/s, range 2.5 m: 77 s for the 40 m (ideal GPS), most of it
-#: at the reflected speed floor.
+#: Not while avoiding a collision: the tangent may point at the risky neighbour. Without
+#: it three members strung out in a file deadlock (docs/decisions.md, #13).
 SLIDE_STEP_SHARE = 0.25
-#: The speed of a slide (m/s, or max speed if lower). Slides at full speed, with GPS
-#: errors of a metre on each UAV, brought members under the minimum flock distance more
-#: often at 2–3 m/s; at 0.5 m/s the chapter-5 flocking rows (10 seeds each) have fewer
-#: such runs than without sliding (measured GPS: 29 against 43 of 170; ideal GPS: the
-#: same), at 1 m/s more (36, and with ideal GPS fl3 at 2 m/s, range 2.5 m: all 10).
+#: The speed of a slide (m/s, or max speed if lower; chosen by measurement,
+#: docs/decisions.md, #13).
 SLIDE_SPEED_MPS = 0.5
 
 #: A flock member ahead that is itself moving towards me faster than APPROACH_SPEED_MPS
 #: closes the gap too: my flight step to the desired distance from it (4.33–4.36) is only
-#: APPROACH_SHARE of that gap. Taken literally the rule gives each of two members
-#: converging the whole gap, and they end up well inside the desired distance (fl2 at
-#: 3 m/s, range 5 m: runs under the 2 m flock minimum 20 % → 0 %, and over the chapter-5
-#: flocking rows, 10 seeds each, 29 → 18 of 170; with ideal GPS 21 → 9 of 60).
+#: APPROACH_SHARE of that gap (taken literally, the rule gives each of two converging
+#: members the whole gap; docs/decisions.md, #13).
 APPROACH_SHARE = 0.5
 APPROACH_SPEED_MPS = 0.1
 
@@ -95,10 +76,6 @@ FINAL_APPROACH_SHARE = 1.0
 
 #: Blocking test (4.6): the repulsion blocks the goal when cos_sim(F_rep, F_goal) ≤ this.
 BLOCKING_SIMILARITY = -0.7
-
-#: From this many risky candidates + flock members on, ``decide`` picks the numpy path;
-#: None (the default, see the module docstring) never picks it automatically.
-VECTORISE_THRESHOLD: int | None = None
 
 
 class RiskyNeighbour(NamedTuple):
@@ -235,13 +212,10 @@ def decide(
     neighbours: Sequence[NeighbourEstimate],
     params: BehaviourParams,
     now: float,
-    *,
-    vectorise: bool | None = None,
 ) -> Decision:
     """One planner step: the next waypoint and speed limit for ``own`` flying to ``goal_ne``.
 
-    ``neighbours`` are estimates at their next message (SPEC §2). ``vectorise`` forces
-    the numpy (True) or pure-python (False) path; None picks by size.
+    ``neighbours`` are estimates at their next message (SPEC §2).
     Raises ValueError on non-finite own state, goal or flock-member estimates.
     """
     check_inputs(own, goal_ne)
@@ -268,19 +242,11 @@ def decide(
             if nb.distance_m < radius:
                 candidates.append(nb)
 
-    if vectorise is None:
-        threshold = VECTORISE_THRESHOLD
-        use_np = threshold is not None and len(members) + len(candidates) >= threshold
-    else:
-        use_np = vectorise
-
     # --- Collision avoidance, SPEC §3 -------------------------------------------------
     if not candidates:
         av = _Avoidance((), ZERO, None, 0.0)
-    elif use_np:
-        av = _avoidance_np(candidates, own, (tgx, tgy), params)
     else:
-        av = _avoidance_py(candidates, own, (tgx, tgy), params)
+        av = _avoidance(candidates, own, (tgx, tgy), params)
 
     blocking = False
     theta_deg = 0.0
@@ -311,14 +277,10 @@ def decide(
 
     # --- Flocking and its combination with avoidance, SPEC §5 ---------------------------
     if flocking:
-        member_arr: np.ndarray | None = None
         if not members:
             ms = _Members(ZERO, 0.0, ZERO)
-        elif use_np:
-            member_arr = _member_arrays(members)
-            ms = _members_np(member_arr, members, goal_ne, params)
         else:
-            ms = _members_py(members, goal_ne, params)
+            ms = _member_forces(members, goal_ne, params)
         f_members = _scaled_unit(ms.f_sum, ms.f_max)
 
         # Virtual street (4.25–4.28).
@@ -353,7 +315,7 @@ def decide(
 
         # Flight step: do not come closer than the desired distance to members ahead (4.33–4.36).
         if members:
-            member_step, blocker = _member_step(members, member_arr, direction, params)
+            member_step, blocker = _member_step(members, direction, params)
             if member_step < SLIDE_STEP_SHARE * step and blocker is not None and not av.risky:
                 # Slide past the member that blocks (SLIDE_STEP_SHARE).
                 bx, by = blocker
@@ -364,7 +326,7 @@ def decide(
                 tangent = unit((tx, ty))
                 # Never against the flock goal (4.30–4.32): then it waits, as the rule says.
                 backwards = tangent[0] * f_flock_goal[0] + tangent[1] * f_flock_goal[1] < 0.0
-                slide_step, _ = _member_step(members, member_arr, tangent, params)
+                slide_step, _ = _member_step(members, tangent, params)
                 if slide_step > member_step and not backwards:
                     direction = tangent
                     member_step = slide_step
@@ -511,10 +473,10 @@ def _scaled_unit(v: Vec2, k: float) -> Vec2:
     return (u[0] * k, u[1] * k)
 
 
-# --- pure-python path ------------------------------------------------------------------
+# --- per-neighbour maths -------------------------------------------------------------
 
 
-def _avoidance_py(
+def _avoidance(
     candidates: Sequence[NeighbourEstimate],
     own: OwnState,
     to_goal: Vec2,
@@ -555,7 +517,7 @@ def _avoidance_py(
     return _Avoidance(tuple(risky), (frx, fry), closest_id, closest_risk)
 
 
-def _members_py(
+def _member_forces(
     members: Sequence[NeighbourEstimate], goal: Vec2, params: BehaviourParams
 ) -> _Members:
     desired = params.desired_flock_distance_m
@@ -587,21 +549,10 @@ def _members_py(
 
 
 def _member_step(
-    members: Sequence[NeighbourEstimate],
-    member_arr: np.ndarray | None,
-    direction: Vec2,
-    params: BehaviourParams,
+    members: Sequence[NeighbourEstimate], direction: Vec2, params: BehaviourParams
 ) -> tuple[float, Vec2 | None]:
     """The flight step members ahead allow along ``direction``, and unit(member − me) of
     the member that sets it (None when no member is ahead)."""
-    if member_arr is not None:
-        return _member_step_np(member_arr, direction, params)
-    return _member_step_py(members, direction, params)
-
-
-def _member_step_py(
-    members: Sequence[NeighbourEstimate], direction: Vec2, params: BehaviourParams
-) -> tuple[float, Vec2 | None]:
     desired = params.desired_flock_distance_m
     nx, ny = direction
     best = math.inf
@@ -619,98 +570,4 @@ def _member_step_py(
             if s < best:
                 best = s
                 blocker = (-ox / h, -oy / h)
-    return (best if best > 0.0 else 0.0), blocker
-
-
-# --- numpy path ------------------------------------------------------------------------
-
-
-def _avoidance_np(
-    candidates: Sequence[NeighbourEstimate],
-    own: OwnState,
-    to_goal: Vec2,
-    params: BehaviourParams,
-) -> _Avoidance:
-    k = len(candidates)
-    flat = [
-        v
-        for nb in candidates
-        for v in (*nb.position_ne, *nb.velocity_ne, *nb.offset_ne, nb.distance_m)
-    ]
-    a = np.array(flat, dtype=np.float64).reshape(k, 7)
-    px, py = own.position_ne
-    vx, vy = own.velocity_ne
-    tgx, tgy = to_goal
-    qx, qy, wx, wy, ox, oy, d = a.T
-    away = (px - qx) * (vx - wx) + (py - qy) * (vy - wy) > 0.0
-    not_on_way = (qx - px) * tgx + (qy - py) * tgy <= 0.0
-    keep = ~(away & not_on_way)
-    if not keep.any():
-        return _Avoidance((), ZERO, None, 0.0)
-    idx = np.flatnonzero(keep)
-    d = d[idx]
-    ox = ox[idx]
-    oy = oy[idx]
-    x = np.clip((d - params.safety_distance_m) / params.reaction_distance_m, 0.0, 1.0)
-    r = 1.0 - x * x
-    h = np.hypot(ox, oy)
-    ok = h >= EPS
-    hs = np.where(ok, h, 1.0)
-    frx = float(np.sum(np.where(ok, ox / hs * r, 0.0)))
-    fry = float(np.sum(np.where(ok, oy / hs * r, 0.0)))
-    c = int(np.argmin(d))
-    ids = [candidates[i].id for i in idx.tolist()]
-    risky = tuple(map(RiskyNeighbour, ids, d.tolist(), r.tolist()))
-    return _Avoidance(risky, (frx, fry), ids[c], float(r[c]))
-
-
-def _member_arrays(members: Sequence[NeighbourEstimate]) -> np.ndarray:
-    flat = [
-        v
-        for m in members
-        for v in (*m.offset_ne, m.distance_m, *m.estimated_position_ne, *m.velocity_ne)
-    ]
-    return np.array(flat, dtype=np.float64).reshape(len(members), 7)
-
-
-def _members_np(
-    a: np.ndarray, members: Sequence[NeighbourEstimate], goal: Vec2, params: BehaviourParams
-) -> _Members:
-    ox, oy, d, ex, ey = a[:, :5].T
-    bad = ~(np.isfinite(d) & np.isfinite(ex) & np.isfinite(ey))
-    if bad.any():
-        raise ValueError(f"flock member {members[int(np.argmax(bad))].id}: non-finite estimate")
-    gx, gy = goal
-    h = np.hypot(ox, oy)
-    ok = h >= EPS
-    hs = np.where(ok, h, 1.0)
-    x = np.clip((d - params.desired_flock_distance_m) / params.flock_range, -1.0, 1.0)
-    mag = np.where(ok, x * np.abs(x), 0.0)
-    sx = float(np.sum(-ox / hs * mag))
-    sy = float(np.sum(-oy / hs * mag))
-    return _Members(
-        (sx, sy),
-        float(np.max(np.abs(mag))),
-        (float(np.sum(gx - ex)), float(np.sum(gy - ey))),
-    )
-
-
-def _member_step_np(
-    a: np.ndarray, direction: Vec2, params: BehaviourParams
-) -> tuple[float, Vec2 | None]:
-    ox, oy, d = a[:, 0], a[:, 1], a[:, 2]
-    h = np.hypot(ox, oy)
-    ok = h >= EPS
-    hs = np.where(ok, h, 1.0)
-    c = -(direction[0] * ox + direction[1] * oy) / hs
-    front = ok & (c > AHEAD_COS)
-    if not front.any():
-        return math.inf, None
-    steps = np.where(front, (d - params.desired_flock_distance_m) / np.where(front, c, 1.0), np.inf)
-    # A member coming my way takes its share of the gap (APPROACH_SHARE).
-    closing = (a[:, 5] * ox + a[:, 6] * oy) / hs > APPROACH_SPEED_MPS
-    steps = np.where(closing & (steps > 0.0), steps * APPROACH_SHARE, steps)
-    i = int(np.argmin(steps))
-    best = float(steps[i])
-    blocker = (float(-ox[i] / hs[i]), float(-oy[i] / hs[i]))
     return (best if best > 0.0 else 0.0), blocker

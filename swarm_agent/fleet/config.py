@@ -19,8 +19,6 @@ profile = "profiles/uav1.toml"
 deployed: ``security.key_file = "fleet.key"``, ``logging.dir = "logs"``) and the key
 file, before anything connects; problems are ``ConfigError``s naming the file and the
 field. Local paths resolve against the fleet file's directory (``~`` expands).
-May import ``swarm_agent.config``, ``swarm_agent.runtime.keys``, ``config.toml_out``,
-pydantic and the standard library.
 """
 
 from __future__ import annotations

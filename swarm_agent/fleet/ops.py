@@ -6,7 +6,6 @@ Each operation connects to one host, does its job and returns a ``HostResult``;
 stopping the others. The wall clock (``wall``) is injected: ``check`` and
 ``collect`` measure the hosts' clock offsets against it (``collect`` records them in
 ``OUT/fleet.json``).
-May import ``fleet.config``, ``fleet.remote``, asyncssh and the standard library.
 """
 
 from __future__ import annotations

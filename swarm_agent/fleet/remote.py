@@ -4,7 +4,6 @@ Pure functions, no I/O. Every script is POSIX ``sh`` and is sent as
 ``sh -c '<script>'`` so that the host user's login shell only ever sees one quoted
 word; every value from the fleet file inside a script is quoted with ``shlex.quote``
 (the UAV id and the timeouts are integers). Scripts print ``key=value`` lines.
-May import ``fleet.config`` and the standard library.
 """
 
 from __future__ import annotations

@@ -19,8 +19,6 @@ reorder, silent) and ``fault_seed=N``; the UDP and XBee URLs also take the short
 ``FaultyRadio`` (``sim.faults.url_fault_radio``, imported only then).
 
 ``open_radio`` only constructs the radio; ``await radio.open()`` opens it.
-May import ``radios`` modules and the standard library (and ``sim.faults`` lazily, for
-a URL that names faults).
 """
 
 from __future__ import annotations

@@ -5,7 +5,6 @@ Loss is decided per delivery (per sender→receiver pair), from a fixed probabil
 a ``loss_fn(sender_id, receiver_id)`` (e.g. the simulator's distance model), using
 the medium's seeded ``random.Random`` so runs are reproducible. Latency is applied
 with ``loop.call_later``, i.e. in the event loop's (possibly virtual) time.
-May import ``radios.base`` and the standard library.
 """
 
 from __future__ import annotations

@@ -3,8 +3,7 @@
 Frames go to every other open radio of the world after the radio latency, each copy
 subject to the world's distance-based loss model (``swarm_agent.sim.models.
 RadioLossModel``) applied to the true positions. A radio never hears itself.
-Time comes only from the running loop. May import ``swarm_agent.core``; the world
-is known only through the small interface ``SimMedium`` below.
+Time comes only from the running loop.
 """
 
 from __future__ import annotations

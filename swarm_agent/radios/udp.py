@@ -1,6 +1,6 @@
 """UDP radios for Wi-Fi and SITL: IPv4 broadcast (``udp-broadcast://[ADDR]:PORT``)
 and multicast (``udp-multicast://GROUP:PORT?ttl=1&iface=ADDR``), on asyncio
-datagram endpoints. May import ``radios.base`` and the standard library.
+datagram endpoints.
 
 Each radio has two sockets. The receive socket is bound to the port with
 SO_REUSEADDR and SO_REUSEPORT, so several agents on one machine share the port;

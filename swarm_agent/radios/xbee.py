@@ -21,7 +21,6 @@ then yields nothing more, and ends on ``close()``.
 
 URL: ``xbee:///dev/ttyUSB0?baud=115200[&timeout=2]`` (``from_url``); ``timeout`` bounds
 each AT command and each wait for a transmit status, in seconds.
-May import ``swarm_agent.radios.base``, digi-xbee and pyserial; never the runtime.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """Fleet key files on disk: load with a permission check, write with mode 0600.
 
 The format itself is ``core.messages.keyfile_bytes``/``parse_keyfile``; this module
-adds only the file I/O. May import ``core`` and the standard library.
+adds only the file I/O.
 """
 
 from __future__ import annotations

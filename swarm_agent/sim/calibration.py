@@ -8,8 +8,6 @@ time (the mission clock: START to entering the goal tolerance), the cruise speed
 reached and the horizontal path flown. ``tests/sim/test_calibration.py`` holds it to
 3 % on :data:`LEGS` × :data:`SPEEDS`;
 ``tools/calibration_table.py`` prints the README's table from it.
-
-May import the standard library and ``swarm_agent``.
 """
 
 from __future__ import annotations

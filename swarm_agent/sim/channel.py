@@ -37,7 +37,6 @@ frame; on top of it this module models the channel itself:
 Counters and the utilisation go to ``ChannelStats``. Time and scheduling come from the
 caller (``now``, ``call_later``), positions from ``positions()`` (an (N, 3) array of
 every radio's true position), the random draws from ``rng``: deterministic for a seed.
-May import numpy and the standard library.
 """
 
 from __future__ import annotations

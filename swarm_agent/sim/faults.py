@@ -25,9 +25,7 @@ neighbour expiries), in loop time like ``trajectory.csv``.
 For real radios (``swarm-agent run``, ``swarm-agent base``), ``parse_fault_option``
 reads the compact form ``loss:p=0.3;latency:mean_s=0.5,jitter_s=0.2`` (the value of a
 radio URL's ``fault=`` option, see ``radios.factory``) into the same specs, and
-``url_fault_radio`` puts a radio behind them. May import numpy, the standard library,
-``swarm_agent.config``, ``swarm_agent.core``, the radio and vehicle interfaces and
-``swarm_agent.sim``.
+``url_fault_radio`` puts a radio behind them.
 """
 
 from __future__ import annotations

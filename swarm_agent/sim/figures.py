@@ -10,7 +10,6 @@
 Only mission samples are drawn (see ``swarm_agent.sim.metrics.mission_mask``).
 Matplotlib is used through its object API with the Agg canvas (no pyplot, no
 display, no global state), so rendering is safe in worker processes.
-May import numpy, matplotlib, ``swarm_agent.core.params`` and ``swarm_agent.sim``.
 """
 
 from __future__ import annotations

@@ -25,9 +25,6 @@ of ``swarm-agent sim`` (SPEC §10), computed by the same code
   log without one: the agent was killed or is still running).
 - **Sessions.** A log file is appended to by every run of its agent; only the last
   session (from the last ``agent_start``) is used, with a warning.
-
-May import numpy, ``swarm_agent.core.params``, ``swarm_agent.sim`` and the standard
-library.
 """
 
 from __future__ import annotations

@@ -38,8 +38,6 @@ Definitions (SPEC §9, §10; all distances are 3-D Euclidean between true positi
   included — the figure safety claims are made on.
 
 Pairwise distances are vectorised over UAV pairs and chunks of time steps.
-May import numpy, ``swarm_agent.core.params``, ``swarm_agent.sim.trajectory`` and
-the standard library.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """The outputs of one run, as SPEC §10 fixes them — ``metrics.json``, ``trajectory.csv``
 and the figures — written the same way by ``swarm-agent sim`` and ``swarm-agent sitl``.
-May import ``swarm_agent.sim`` (metrics, trajectory, figures) and ``swarm_agent.config``."""
+"""
 
 from __future__ import annotations
 

@@ -63,9 +63,6 @@ reached its goal (``all_reached_share``), the mission time against the ideal
 and the share of frame copies lost to collisions. ``airborne_*``: the same pair counts
 and closest approaches over every instant both UAVs are in the air (take-off, hovering
 and landing included: ``metrics.json`` ``airborne``), the figures safety claims use.
-
-May import numpy, rich, ``swarm_agent.core``, ``swarm_agent.sim`` (the runner lazily)
-and the standard library.
 """
 
 from __future__ import annotations

@@ -7,9 +7,6 @@ mid-batch loses nothing: the scheduler gives the batch to another worker and, si
 rows are only written when a batch comes back, every run is written exactly once. A
 run that raises becomes a row with status ``error`` inside its batch (the batch itself
 never raises), so it is recorded, not retried for ever.
-
-May import ``dask.distributed`` (lazily: the ``cluster`` extra), the standard library
-and ``swarm_agent.sim.sweep`` (the task type, by reference).
 """
 
 from __future__ import annotations

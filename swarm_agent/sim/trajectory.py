@@ -12,8 +12,6 @@ the recorder's order. The first columns are exactly SPEC §10's
 mission state name (``FLYING``, ``AT_GOAL``, …). Times and metric values are written
 with millimetre (millisecond) resolution. Files are written atomically: a temporary
 file in the same directory, then ``os.replace``.
-
-May import numpy and the standard library only.
 """
 
 from __future__ import annotations

@@ -28,7 +28,7 @@ poll is skipped while only the loop's own wake-up pipe is registered, and
 
 ``looptime`` (a pytest plugin with the same idea) was considered: its loop spins
 dozens of no-op iterations before every jump and is built around test fixtures;
-this one is small and has no such cost. May import only the standard library.
+this one is small and has no such cost.
 """
 
 from __future__ import annotations

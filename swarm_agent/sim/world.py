@@ -9,8 +9,6 @@ it hands out, which implement the ordinary interfaces: ``world.vehicle(i)`` is a
 ``WorldSample`` snapshots for recorders and metrics.
 
 Indices ``i`` are 0-based positions in the vehicle list; ``ids[i]`` is the UAV id.
-May import numpy, the sim models and the sim vehicle/radio handles; never the
-runtime or the agent.
 """
 
 from __future__ import annotations

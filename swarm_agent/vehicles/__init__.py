@@ -1,6 +1,5 @@
 """Flight-controller adapters behind one interface (``base.Vehicle``).
 
 ``open_vehicle(url, ...)`` picks the backend by URL scheme: ``sim://`` (in-process
-kinematic vehicle) or ``udp://``, ``tcp://``, ``serial://`` (MAVSDK). May import
-``swarm_agent.core`` and ``swarm_agent.sim.models``; never the runtime.
+kinematic vehicle) or ``udp://``, ``tcp://``, ``serial://`` (MAVSDK).
 """

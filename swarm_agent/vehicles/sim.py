@@ -6,9 +6,7 @@ preconditions and failsafe, take-off and landing that take their time) so the ag
 cannot tell it from the real thing. ``open_sim_vehicle`` makes a private
 one-vehicle world for ``sim://`` used on its own.
 
-Time comes only from the running loop, so the vehicle works in virtual time. May
-import ``swarm_agent.core`` and ``swarm_agent.sim.models``; the world is imported
-only inside ``open_sim_vehicle`` (the world imports this module).
+Time comes only from the running loop, so the vehicle works in virtual time.
 """
 
 from __future__ import annotations

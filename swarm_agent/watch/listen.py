@@ -1,6 +1,5 @@
 """The listening side of ``base watch``: authenticated, read-only (it never sends),
-feeding a ``SwarmView`` and a JSON-lines log. May import ``swarm_agent.core``,
-``swarm_agent.radios``, ``swarm_agent.watch`` and the standard library."""
+feeding a ``SwarmView`` and a JSON-lines log."""
 
 from __future__ import annotations
 

@@ -1,7 +1,6 @@
 """``swarm-agent sim --realtime --web HOST:PORT``: the live page of a simulated flight,
 fed by what the simulated base station's radio hears (as ``base watch`` would at the
-origin). May import ``swarm_agent.watch``, ``swarm_agent.config``, ``swarm_agent.core``,
-``swarm_agent.radios`` and ``swarm_agent.sim.runner``."""
+origin)."""
 
 from __future__ import annotations
 

@@ -6,8 +6,7 @@ a cursor at the same instant; the violations marked on both. A time slider and p
 Frames are downsampled to at most ``MAX_FRAMES`` (the trajectory's own 10 Hz for short
 runs), so a 100-UAV, 10-minute run stays a few megabytes. The figure is written as
 plotly JSON directly (no plotly Python figure objects: validating them is slow).
-May import numpy, plotly (for its JavaScript only), ``swarm_agent.sim`` and
-``swarm_agent.core.params``."""
+"""
 
 from __future__ import annotations
 

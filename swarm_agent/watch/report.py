@@ -6,7 +6,7 @@ period) are placed at the listener's receive time (one clock for every UAV) and 
 through the flight report's resampling and metrics (``swarm_agent.sim.flight_report``).
 A UAV reached its goal when it was heard in ``AT_GOAL``; its mission time is the time
 heard in ``FLYING`` (to within one comm period); the goals are those it broadcast.
-May import ``swarm_agent.sim``, ``swarm_agent.core`` and the standard library."""
+"""
 
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """The terminal view of ``base watch``: the closest pair and any pair under its limit on
 top, then one line per UAV heard. Lines are formatted to fixed widths and styled as
 ``rich`` Text (a rich Table measures every cell: ≈ 3 ms a row, too slow for 100 UAVs
-at 4 Hz). May import ``rich`` and ``swarm_agent.watch``."""
+at 4 Hz)."""
 
 from __future__ import annotations
 

@@ -2,7 +2,7 @@
 position, speed, closest neighbour, age of the last message, message loss estimated
 from message ids, GPS accuracy, alerts — and the closest pair of the whole swarm.
 Pure: the caller passes every message with ``now`` (its wall clock, Unix seconds).
-May import ``swarm_agent.core`` and the standard library."""
+"""
 
 from __future__ import annotations
 

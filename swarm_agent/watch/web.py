@@ -1,7 +1,7 @@
 """The live web page of ``base watch --web`` and ``sim --realtime --web``: one HTML page
 (no external scripts, tiles or fonts: it works in a field without internet) and a
 websocket that pushes the view's snapshot twice a second. Served by ``websockets``
-from the process's own event loop. May import ``websockets`` and the standard library."""
+from the process's own event loop."""
 
 from __future__ import annotations
 

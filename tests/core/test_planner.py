@@ -10,7 +10,7 @@ import pytest
 from swarm_agent.core.distances import flight_step_m
 from swarm_agent.core.neighbours import NeighbourEstimate, NeighbourState, OwnState, estimate
 from swarm_agent.core.params import BehaviourParams
-from swarm_agent.core.planner import REFLECTED_SPEED_FLOOR, Decision, decide, risk
+from swarm_agent.core.planner import REFLECTED_SPEED_FLOOR, decide, risk
 from swarm_agent.core.vec import Vec2, cos_sim, dot, norm, rot_right, unit
 
 P = BehaviourParams()  # safety 5, reaction 10, max speed 2, flock range 5 → desired 7, max 12
@@ -229,9 +229,8 @@ def test_bad_inputs_are_named() -> None:
     with pytest.raises(ValueError, match="goal_ne"):
         decide(own(), (math.inf, 0.0), [], P, 0)
     bad = nb(7, (3.0, 3.0), (0.0, 0.0), flock=1, est=(math.nan, 0.0))
-    for vec in (False, True):
-        with pytest.raises(ValueError, match="member 7"):
-            decide(own(flock=1), (40.0, 0.0), [bad], P, 0, vectorise=vec)
+    with pytest.raises(ValueError, match="member 7"):
+        decide(own(flock=1), (40.0, 0.0), [bad], P, 0)
 
 
 def test_to_log_dict_is_json() -> None:
@@ -393,32 +392,6 @@ def test_members_behind_do_not_limit_the_step() -> None:
     me = (0.0, 0.0)
     d = decide(own(me, flock=1), (100.0, 0.0), [nb(2, (-7.0, 0.0), me, flock=1)], P, 0)
     assert d.flight_step_m == pytest.approx(flight_step_m(P))
-
-
-def test_both_paths_agree() -> None:
-    me = (1.0, 2.0)
-    nbs = [
-        nb(2, (5.0, 3.0), me, flock=1),
-        nb(3, (-3.0, 8.0), me, flock=1, vel=(1.0, 0.0)),
-        nb(4, (9.0, 0.0), me, flock=2, vel=(-2.0, 0.5)),
-        nb(5, (3.0, -4.0), me, flock=0),
-        nb(6, (-6.0, -6.0), me, flock=0, vel=(-1.0, -1.0)),
-    ]
-    for flock in (0, 1, 2):
-        a = decide(own(me, (1.5, 0.2), flock=flock), (60.0, 10.0), nbs, P, 0, vectorise=False)
-        b = decide(own(me, (1.5, 0.2), flock=flock), (60.0, 10.0), nbs, P, 0, vectorise=True)
-        assert_same(a, b)
-
-
-def assert_same(a: Decision, b: Decision) -> None:
-    da, db = a.to_log_dict(), b.to_log_dict()
-    assert da.keys() == db.keys()
-    ra, rb = da.pop("risky"), db.pop("risky")
-    assert [r["id"] for r in ra] == [r["id"] for r in rb]
-    for x, y in zip(ra, rb, strict=True):
-        assert (y["distance_m"], y["risk"]) == pytest.approx((x["distance_m"], x["risk"]))
-    for k, va in da.items():
-        assert db[k] == pytest.approx(va, abs=1e-9), k
 
 
 # --- closed loop -----------------------------------------------------------------------

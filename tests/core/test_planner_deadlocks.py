@@ -59,16 +59,13 @@ def test_the_last_of_a_file_of_three_slides_past_the_middle_one_on_its_right() -
     # leader pulls me straight through the middle one, which blocks my step (0).
     me = (0.0, 0.0)
     members = [member(2, (7.0, 0.0), me), member(3, (14.0, 0.0), me)]
-    for vectorise in (False, True):
-        d = decide(
-            OwnState(1, me, (0.0, 0.0), flock=1), (60.0, 0.0), members, P, 0.0, vectorise=vectorise
-        )
-        assert d.slid
-        assert d.direction_ne[1] > 0.99  # east: the right-hand side of the middle one
-        assert d.flight_step_m > SLIDE_STEP_SHARE * 2.0
-        # Slides are slow (max speed 2 m/s here).
-        assert P.max_speed_mps > SLIDE_SPEED_MPS
-        assert d.speed_mps == SLIDE_SPEED_MPS
+    d = decide(OwnState(1, me, (0.0, 0.0), flock=1), (60.0, 0.0), members, P, 0.0)
+    assert d.slid
+    assert d.direction_ne[1] > 0.99  # east: the right-hand side of the middle one
+    assert d.flight_step_m > SLIDE_STEP_SHARE * 2.0
+    # Slides are slow (max speed 2 m/s here).
+    assert P.max_speed_mps > SLIDE_SPEED_MPS
+    assert d.speed_mps == SLIDE_SPEED_MPS
     # Not sliding: full speed.
     d = decide(OwnState(1, me, (0.0, 0.0), flock=1), (60.0, 0.0), members[1:], P, 0.0)
     assert not d.slid
@@ -132,14 +129,10 @@ def test_a_member_coming_my_way_takes_its_share_of_the_gap() -> None:
         distance_m=8.5,
     )
     own = OwnState(1, me, (0.0, 0.0), flock=1)
-    for vectorise in (False, True):
-        steps = [
-            decide(own, (40.0, 0.0), [m], P, 0.0, vectorise=vectorise).flight_step_m
-            for m in (still, coming, going)
-        ]
-        assert steps[0] == pytest.approx(1.5)
-        assert steps[1] == pytest.approx(1.5 * APPROACH_SHARE)
-        assert steps[2] == pytest.approx(1.5)  # flying away: the whole gap is mine
+    steps = [decide(own, (40.0, 0.0), [m], P, 0.0).flight_step_m for m in (still, coming, going)]
+    assert steps[0] == pytest.approx(1.5)
+    assert steps[1] == pytest.approx(1.5 * APPROACH_SHARE)
+    assert steps[2] == pytest.approx(1.5)  # flying away: the whole gap is mine
     assert APPROACH_SPEED_MPS < 1.0
 
 

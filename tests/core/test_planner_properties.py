@@ -123,31 +123,3 @@ def test_flocking_never_flies_backwards(s: Scene) -> None:
     d = decide(own, s.goal, s.neighbours, s.params, 0.0)
     assert d.flocking
     assert dot(d.direction_ne, d.f_flock_goal_ne) >= -1e-12
-
-
-@PROPS
-@given(scenes())
-def test_python_and_numpy_paths_agree(s: Scene) -> None:
-    a = decide(s.own, s.goal, s.neighbours, s.params, 0.0, vectorise=False)
-    b = decide(s.own, s.goal, s.neighbours, s.params, 0.0, vectorise=True)
-    assert [r.id for r in a.risky] == [r.id for r in b.risky]
-    assert [v for r in a.risky for v in (r.distance_m, r.risk)] == pytest.approx(
-        [v for r in b.risky for v in (r.distance_m, r.risk)]
-    )
-    assert a.blocking == b.blocking
-    assert a.closest_risky_id == b.closest_risky_id
-    assert a.in_street == b.in_street
-    assert a.reflected == b.reflected
-    assert a.member_ids == b.member_ids
-    for field in (
-        "waypoint_ne",
-        "direction_ne",
-        "f_rep_ne",
-        "f_anti_ne",
-        "f_members_ne",
-        "f_flock_goal_ne",
-    ):
-        assert getattr(b, field) == pytest.approx(getattr(a, field), abs=1e-7), field
-    assert b.speed_mps == pytest.approx(a.speed_mps, abs=1e-7)
-    assert b.flight_step_m == pytest.approx(a.flight_step_m, abs=1e-7)
-    assert b.theta_deg == pytest.approx(a.theta_deg, abs=1e-7)

@@ -1,60 +1,22 @@
-"""Mean and Student-t confidence interval (SPEC §9) without scipy."""
+"""Mean and Student-t confidence interval (SPEC §9)."""
 
 from __future__ import annotations
 
 import math
 
 import pytest
-from hypothesis import given
-from hypothesis import strategies as st
 
-from swarm_agent.sim.stats import mean_ci, t_cdf, t_quantile
+from swarm_agent.sim.stats import mean_ci
 
 
 @pytest.mark.parametrize(
-    ("p", "df", "expected"),
-    [
-        (0.975, 1, 12.7062),
-        (0.975, 2, 4.3027),
-        (0.975, 9, 2.2622),
-        (0.975, 29, 2.0452),
-        (0.975, 30, 2.0423),
-        (0.975, 120, 1.9799),
-        (0.995, 5, 4.0321),
-        (0.95, 10, 1.8125),
-        (0.9, 3, 1.6377),
-    ],
+    ("n", "expected"),
+    [(2, 12.7062), (3, 4.3027), (10, 2.2622), (30, 2.0452), (31, 2.0423), (121, 1.9799)],
 )
-def test_t_quantile_matches_tables(p: float, df: int, expected: float) -> None:
-    assert t_quantile(p, df) == pytest.approx(expected, abs=5e-5)
-
-
-def test_t_quantile_tends_to_normal() -> None:
-    assert t_quantile(0.975, 1e7) == pytest.approx(1.959964, abs=1e-5)
-
-
-def test_t_quantile_is_antisymmetric_and_zero_at_median() -> None:
-    assert t_quantile(0.5, 7) == 0.0
-    assert t_quantile(0.025, 7) == pytest.approx(-t_quantile(0.975, 7), rel=1e-12)
-
-
-def test_t_cdf_one_degree_is_cauchy() -> None:
-    for t in (-3.0, -0.5, 0.0, 1.0, 2.0, 40.0):
-        assert t_cdf(t, 1) == pytest.approx(0.5 + math.atan(t) / math.pi, abs=1e-12)
-
-
-@given(
-    p=st.floats(min_value=0.001, max_value=0.999),
-    df=st.floats(min_value=0.5, max_value=500.0),
-)
-def test_quantile_inverts_cdf(p: float, df: float) -> None:
-    assert t_cdf(t_quantile(p, df), df) == pytest.approx(p, abs=1e-9)
-
-
-@pytest.mark.parametrize(("p", "df"), [(0.0, 3), (1.0, 3), (0.5, 0), (0.9, -1.0)])
-def test_bad_arguments_are_rejected(p: float, df: float) -> None:
-    with pytest.raises(ValueError, match=r"^(p|df):"):
-        t_quantile(p, df)
+def test_half_width_uses_the_tabled_t_quantile(n: int, expected: float) -> None:
+    ci = mean_ci([float(k % 2) for k in range(n)])
+    assert ci.half_width is not None and ci.std is not None
+    assert ci.half_width / (ci.std / math.sqrt(n)) == pytest.approx(expected, abs=5e-5)
 
 
 def test_mean_ci_of_a_small_sample() -> None:

@@ -9,8 +9,6 @@ vehicle model, logs and metrics are shared and only the decision differs:
 * ``orca`` — optimal reciprocal collision avoidance (:mod:`.orca`);
 * ``potential-field`` — attraction and 1/d − 1/d0 repulsion, no torque
   (:mod:`.potential_field`).
-
-May import the standard library and ``swarm_agent.core`` only.
 """
 
 from __future__ import annotations

@@ -32,8 +32,6 @@ How the seed's parameters map (module constants below):
   waypoint one flight step (SPEC §3.9) along it, with its length as the speed limit.
 
 Flocks: ORCA has no flocking; with this planner flock members are ordinary neighbours.
-
-May import the standard library and ``swarm_agent.core`` only.
 """
 
 from __future__ import annotations

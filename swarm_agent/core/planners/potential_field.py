@@ -15,8 +15,6 @@ way: two UAVs head-on stop facing each other where their forces cancel — the l
 minimum the seed's torque is meant to break.
 
 Flocks: no flocking; with this planner flock members are ordinary neighbours.
-
-May import the standard library and ``swarm_agent.core`` only.
 """
 
 from __future__ import annotations
