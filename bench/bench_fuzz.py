@@ -28,7 +28,7 @@ from pathlib import Path
 
 from swarm_agent.config import ConfigError, load_profile_text, load_scenario_text
 from swarm_agent.core import messages as msg
-from swarm_agent.sim.faults import parse_fault_option
+from swarm_agent.experiments.faults import parse_fault_option
 
 ROOT = Path(__file__).resolve().parents[1]
 FRAMES = 1_000_000

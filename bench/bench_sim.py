@@ -32,7 +32,7 @@ import time
 from pathlib import Path
 
 from swarm_agent.config.scenario import Scenario, load_scenario, load_scenario_text
-from swarm_agent.sim.runner import SimRun, simulate
+from swarm_agent.experiments.runner import SimRun, simulate
 from swarm_agent.sim.vloop import run_virtual
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -87,12 +87,12 @@ def timed(scenario: Scenario, seed: int = 0, repeat: int = 1) -> tuple[SimRun, f
 #: Profile buckets: first matching path fragment wins.
 BUCKETS = (
     ("physics (sim/models, sim/world)", ("sim/models.py", "sim/world.py")),
-    ("sim vehicle + radio", ("vehicles/sim.py", "radios/sim.py")),
+    ("sim vehicle + radio", ("sim/vehicle.py", "radios/sim.py")),
     ("agent runtime", ("runtime/",)),
     ("planner + neighbours", ("core/planner.py", "core/neighbour", "core/vec.py", "core/dist")),
     ("codec + HMAC", ("core/messages.py", "hmac", "{built-in method _hashlib")),
     ("geodesy (pymap3d)", ("pymap3d", "core/geo.py")),
-    ("recorder + metrics", ("sim/trajectory.py", "sim/metrics.py")),
+    ("recorder + metrics", ("analysis/trajectory.py", "analysis/metrics.py")),
     ("asyncio + event loop", ("asyncio/", "sim/vloop.py", "selectors.py", "_asyncio", "heapq")),
     ("numpy", ("numpy",)),
 )
@@ -117,7 +117,7 @@ def profile_summary(scenario: Scenario) -> str:
 
 def sweep_estimate() -> None:
     """Chapter-5 grid × SWEEP_SAMPLE_REPEAT on all cores; extrapolated to ×30."""
-    from swarm_agent.sim.sweep import load_grid, run_sweep
+    from swarm_agent.experiments.sweep import load_grid, run_sweep
 
     grid = load_grid(ROOT / "scenarios" / "grids" / "chapter5.toml")
     jobs = os.cpu_count() or 1

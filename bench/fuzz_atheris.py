@@ -20,7 +20,7 @@ import atheris  # type: ignore[import-not-found]
 with atheris.instrument_imports():
     from swarm_agent.config import ConfigError, load_scenario_text
     from swarm_agent.core import messages as msg
-    from swarm_agent.sim.faults import parse_fault_option
+    from swarm_agent.experiments.faults import parse_fault_option
 
 KEY = bytes(range(32))
 VERIFIER = msg.FrameVerifier(msg.Keyring({1: KEY}))

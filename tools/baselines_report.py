@@ -24,9 +24,9 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from swarm_agent.analysis.stats import mean_ci
 from swarm_agent.config.scenario import load_scenario
-from swarm_agent.sim.stats import mean_ci
-from swarm_agent.sim.sweep import read_runs
+from swarm_agent.experiments.sweep import read_runs
 
 PLANNERS = ("force-torque", "orca", "potential-field")
 

@@ -1,5 +1,5 @@
 """Print the README's calibration table: a lone UAV flown by the full agent in the
-simulator on the chapter-5 legs (see ``swarm_agent/sim/calibration.py``).
+simulator on the chapter-5 legs (see ``swarm_agent/experiments/calibration.py``).
 
     .venv/bin/python tools/calibration_table.py [--seed N]
 """
@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import argparse
 
-from swarm_agent.sim.calibration import fly_all, markdown_table
+from swarm_agent.experiments.calibration import fly_all, markdown_table
 
 
 def main() -> None:

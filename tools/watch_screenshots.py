@@ -27,8 +27,8 @@ from rich.console import Console
 from swarm_agent.config.scenario import load_scenario
 from swarm_agent.core.geo import Origin
 from swarm_agent.core.messages import Keyring
+from swarm_agent.experiments.runner import run_scenario
 from swarm_agent.radios.base import Radio
-from swarm_agent.sim.runner import run_scenario
 from swarm_agent.watch.listen import listen
 from swarm_agent.watch.terminal import render
 from swarm_agent.watch.view import SwarmView

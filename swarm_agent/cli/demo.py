@@ -22,7 +22,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 def run(args: argparse.Namespace) -> int:
     from swarm_agent.cli.distances import distance_table_text
     from swarm_agent.config.scenario import load_scenario
-    from swarm_agent.sim.runner import run_scenario
+    from swarm_agent.experiments.runner import run_scenario
 
     print(distance_table_text())
     print()

@@ -42,7 +42,7 @@ def register(subparsers: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Rebuild the report; prints one line per setup (sweep) or per UAV (flight)."""
-    from swarm_agent.sim.sweep import GridError, write_report
+    from swarm_agent.experiments.sweep import GridError, write_report
 
     out = Path(args.dir)
     if out.is_file():
@@ -50,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
     if not out.is_dir():
         raise UsageError(f"{out}: not a directory")
     if not (out / "runs.csv").exists():
-        from swarm_agent.sim.flight_report import find_logs, is_flight_folder
+        from swarm_agent.analysis.flight_report import find_logs, is_flight_folder
         from swarm_agent.watch.report import find_watch_logs
 
         watched = find_watch_logs(out)
@@ -84,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _watched(log: Path, args: argparse.Namespace, default_out: Path | None = None) -> int:
     """A flight report from a ``base watch --log`` file."""
-    from swarm_agent.sim.flight_report import FlightReportError
+    from swarm_agent.analysis.flight_report import FlightReportError
     from swarm_agent.watch.report import is_watch_log, write_watch_report
 
     if not is_watch_log(log):
@@ -105,7 +105,7 @@ def _watched(log: Path, args: argparse.Namespace, default_out: Path | None = Non
 
 
 def _flight(folder: Path, args: argparse.Namespace) -> int:
-    from swarm_agent.sim.flight_report import FlightReportError, write_flight_report
+    from swarm_agent.analysis.flight_report import FlightReportError, write_flight_report
 
     try:
         rep = write_flight_report(

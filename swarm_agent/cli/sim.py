@@ -28,7 +28,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from swarm_agent.config.scenario import load_scenario
-    from swarm_agent.sim.runner import run_scenario
+    from swarm_agent.experiments.runner import run_scenario
 
     if args.seed < 0:
         raise UsageError(f"--seed must be >= 0 (got {args.seed})")

@@ -2,7 +2,7 @@
 (or on a Dask cluster with ``--cluster``).
 
 Writes ``OUT/runs.csv`` (one row per run, resumable), ``OUT/summary.csv``,
-``OUT/summary.json`` and the summary figures; see ``swarm_agent.sim.sweep`` for the
+``OUT/summary.json`` and the summary figures; see ``swarm_agent.experiments.sweep`` for the
 grid file format. Exit 0 when every run completed, 1 when some run raised.
 """
 
@@ -28,7 +28,9 @@ def register(subparsers: Any) -> None:
             "same --out."
         ),
     )
-    p.add_argument("grid", metavar="GRID.toml", help="grid file (see swarm_agent.sim.sweep)")
+    p.add_argument(
+        "grid", metavar="GRID.toml", help="grid file (see swarm_agent.experiments.sweep)"
+    )
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     p.add_argument(
         "--repeat", type=int, default=None, help="runs per setup (default: the grid's, or 30)"
@@ -77,7 +79,7 @@ def register(subparsers: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the sweep; 0 if every run completed, 1 if some failed."""
-    from swarm_agent.sim.sweep import GridError, load_grid, run_sweep
+    from swarm_agent.experiments.sweep import GridError, load_grid, run_sweep
 
     if args.repeat is not None and args.repeat < 1:
         raise UsageError(f"--repeat must be ≥ 1, got {args.repeat}")

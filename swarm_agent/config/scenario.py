@@ -15,7 +15,7 @@ extra, s), ``radio_channel`` (``shared``/``off``: the shared 802.15.4 channel),
 ``seed`` (run seed when ``--seed`` is not given) and ``origin`` (the geodetic origin
 the simulated GPS and the wire format use).
 
-Fault injection (``[[fault]]`` tables, applied by ``swarm_agent.sim.faults``): each
+Fault injection (``[[fault]]`` tables, applied by ``swarm_agent.experiments.faults``): each
 has a ``kind`` and that kind's fields, see the ``Fault*`` models below and
 ``FAULT_KINDS``. Times: ``at_s`` counts from the mission start (the first UAV to
 enter FLYING); without ``at_s`` a fault acts from the beginning of the run.
@@ -321,7 +321,7 @@ class Scenario(ConfigModel):
     uav: Annotated[list[UavSpec], Field(min_length=1)]
     """The UAVs (``[[uav]]`` tables)."""
     fault: list[FaultSpec] = Field(default_factory=list)
-    """Injected faults (``[[fault]]`` tables, ``swarm_agent.sim.faults``)."""
+    """Injected faults (``[[fault]]`` tables, ``swarm_agent.experiments.faults``)."""
 
     _source: str = PrivateAttr(default="<scenario>")
     _warnings: list[str] = PrivateAttr(default_factory=list)

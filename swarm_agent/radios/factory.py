@@ -133,7 +133,7 @@ def open_radio(
     radio = _open_radio(inner_url, node_id=node_id, mem_media=mem_media)
     if not faults:
         return radio
-    from swarm_agent.sim.faults import url_fault_radio
+    from swarm_agent.experiments.faults import url_fault_radio
 
     return url_fault_radio(radio, faults, node_id=node_id, seed=seed, source=f"radio URL {url!r}")
 

@@ -4,7 +4,7 @@
 single coroutine, ``run()``, at ``physics_hz`` on the running loop's clock — real
 or virtual (``swarm_agent.sim.vloop``). Agents talk to it only through the handles
 it hands out, which implement the ordinary interfaces: ``world.vehicle(i)`` is a
-``Vehicle`` (``swarm_agent.vehicles.sim.SimVehicle``), ``world.radio(i)`` a ``Radio``
+``Vehicle`` (``swarm_agent.sim.vehicle.SimVehicle``), ``world.radio(i)`` a ``Radio``
 (``swarm_agent.radios.sim.SimRadio``). Ground truth is published as
 ``WorldSample`` snapshots for recorders and metrics.
 
@@ -15,12 +15,13 @@ from __future__ import annotations
 
 import asyncio
 import math
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 import pymap3d
 
+from swarm_agent.core.params import BehaviourParams
 from swarm_agent.radios.sim import SimRadio
 from swarm_agent.sim.channel import SharedChannel, airtime_s
 from swarm_agent.sim.models import (
@@ -32,7 +33,7 @@ from swarm_agent.sim.models import (
     VehicleArrayModel,
     VehicleLimits,
 )
-from swarm_agent.vehicles.sim import SimVehicle
+from swarm_agent.sim.vehicle import SimVehicle, parse_sim_url
 
 #: PX4-style flight-mode names reported for each model mode.
 FLIGHT_MODE_NAMES: dict[int, str] = {
@@ -535,3 +536,27 @@ class SimWorld:
             radio = handles.get(i)
             if radio is not None and radio.push(frame):
                 self.medium_stats.delivered += 1
+
+
+def open_sim_vehicle(
+    url: str,
+    origin: tuple[float, float, float],
+    params: BehaviourParams | Mapping[str, float] | None = None,
+) -> SimVehicle:
+    """A vehicle in a private one-vehicle world; its physics starts on ``connect()``.
+
+    ``params`` supplies ``max_accel_mps2``, ``jerk_mps3`` and ``gps_hacc_m``.
+    """
+    options = parse_sim_url(url)
+    if params is None:
+        params = BehaviourParams()
+    elif not isinstance(params, BehaviourParams):
+        params = BehaviourParams().replace(**dict(params))
+    spec = VehicleSpec(
+        id=options["id"],
+        start_ne=options["start"],
+        gps_hacc_m=params.gps_hacc_m,
+        limits=VehicleLimits(max_accel_mps2=params.max_accel_mps2, jerk_mps3=params.jerk_mps3),
+    )
+    world = SimWorld([spec], origin, options["seed"], gps=options["gps"], keep_history=False)
+    return SimVehicle(world, 0, owns_world=True)

@@ -15,7 +15,7 @@ def open_vehicle(url: str, origin: Origin, params: BehaviourParams) -> Vehicle:
     """The vehicle behind ``url`` (not yet connected). ValueError for an unknown scheme."""
     scheme = urlsplit(url).scheme
     if scheme == "sim":
-        from swarm_agent.vehicles.sim import open_sim_vehicle
+        from swarm_agent.sim.world import open_sim_vehicle
 
         return open_sim_vehicle(url, (origin.lat_deg, origin.lon_deg, origin.alt_amsl_m), params)
     if scheme in MAVSDK_SCHEMES:

@@ -11,8 +11,8 @@ from collections.abc import Callable
 from swarm_agent.config.scenario import Scenario
 from swarm_agent.core import messages as msg
 from swarm_agent.core.geo import Origin
+from swarm_agent.experiments.runner import Observer
 from swarm_agent.radios.base import Radio
-from swarm_agent.sim.runner import Observer
 from swarm_agent.watch.listen import listen
 from swarm_agent.watch.view import SwarmView
 from swarm_agent.watch.web import LivePage, bound_url, parse_host_port

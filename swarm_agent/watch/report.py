@@ -3,7 +3,7 @@ and ``replay.html`` rebuilt from a ``base watch --log`` file, without the UAVs' 
 
 Each UAV's FLOCAM positions and velocities (as broadcast, GPS-based, at the comm
 period) are placed at the listener's receive time (one clock for every UAV) and go
-through the flight report's resampling and metrics (``swarm_agent.sim.flight_report``).
+through the flight report's resampling and metrics (``swarm_agent.analysis.flight_report``).
 A UAV reached its goal when it was heard in ``AT_GOAL``; its mission time is the time
 heard in ``FLYING`` (to within one comm period); the goals are those it broadcast.
 """
@@ -17,8 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from swarm_agent.core.params import BehaviourParams
-from swarm_agent.sim.flight_report import (
+from swarm_agent.analysis.flight_report import (
     FlightReport,
     FlightReportError,
     UavLog,
@@ -26,8 +25,9 @@ from swarm_agent.sim.flight_report import (
     find_logs,
     flight_metrics,
 )
-from swarm_agent.sim.metrics import write_metrics
-from swarm_agent.sim.trajectory import write_csv
+from swarm_agent.analysis.metrics import write_metrics
+from swarm_agent.analysis.trajectory import write_csv
+from swarm_agent.core.params import BehaviourParams
 
 #: ``metrics.json``'s ``source`` for a report from a watch log.
 SOURCE = "watch"
@@ -184,11 +184,11 @@ def write_watch_report(
     paths = [write_csv(out_dir / "trajectory.csv", traj), write_metrics(existing, metrics)]
     goals = {log.uav_id: list(log.goals) for log in logs}
     if figures:
-        from swarm_agent.sim.figures import render_run
+        from swarm_agent.analysis.figures import render_run
 
         paths += render_run(out_dir, traj, metrics, logs[0].params, goals=goals)
     if replay:
-        from swarm_agent.watch.replay import write_replay
+        from swarm_agent.analysis.replay import write_replay
 
         paths.append(write_replay(out_dir / "replay.html", traj, metrics, logs[0].params, goals))
     return FlightReport(out_dir, metrics, traj, paths, warnings)

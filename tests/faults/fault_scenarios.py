@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 from swarm_agent.config import load_scenario_text
-from swarm_agent.sim.runner import run_scenario
+from swarm_agent.experiments.runner import run_scenario
 
 
 def ca2(faults: str = "", *, packet_loss: str = '"xbee"', limit_s: float = 110.0) -> str:

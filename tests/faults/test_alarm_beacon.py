@@ -9,7 +9,7 @@ from fault_scenarios import ca2
 
 from swarm_agent.config import load_scenario_text
 from swarm_agent.core.mission import MissionState
-from swarm_agent.sim.runner import simulate
+from swarm_agent.experiments.runner import simulate
 from swarm_agent.sim.vloop import run_virtual
 
 HOLD = '[[fault]]\nkind = "link_drop"\nuav = 1\nat_s = 5.0\nfailsafe = "hold"\n'

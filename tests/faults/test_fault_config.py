@@ -9,8 +9,8 @@ import pytest
 
 from swarm_agent.config import ConfigError, load_scenario, load_scenario_text
 from swarm_agent.config.scenario import FAULT_KINDS, FaultBurst, FaultLoss, FaultStarve
-from swarm_agent.sim.faults import parse_fault_option
-from swarm_agent.sim.sweep import load_grid
+from swarm_agent.experiments.faults import parse_fault_option
+from swarm_agent.experiments.sweep import load_grid
 
 ROOT = Path(__file__).resolve().parents[2]
 BASE = """\

@@ -24,8 +24,8 @@ from swarm_agent.config.scenario import (
     FaultTaskRaise,
 )
 from swarm_agent.core.geo import Origin
+from swarm_agent.experiments.faults import FaultPlan, FaultyRadio, InjectedFault, charge_time
 from swarm_agent.radios.mem import MemoryMedium, MemoryRadio
-from swarm_agent.sim.faults import FaultPlan, FaultyRadio, InjectedFault, charge_time
 from swarm_agent.sim.vloop import run_virtual
 from swarm_agent.sim.world import SimWorld, VehicleSpec
 

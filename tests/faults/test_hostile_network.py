@@ -20,10 +20,10 @@ from typing import Any
 
 import pytest
 
+from swarm_agent.analysis.flight_report import write_flight_report
 from swarm_agent.config.toml_out import dump_toml
 from swarm_agent.core.messages import Keyring
 from swarm_agent.runtime.keys import new_key, write_keyfile
-from swarm_agent.sim.flight_report import write_flight_report
 
 ROOT = Path(__file__).resolve().parents[2]
 FLOODER = ROOT / "tools" / "udp_flood.py"

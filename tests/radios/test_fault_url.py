@@ -10,9 +10,9 @@ from types import SimpleNamespace
 import pytest
 
 from swarm_agent.core.mission import Mission, MissionEvent
+from swarm_agent.experiments.faults import FaultyRadio
 from swarm_agent.radios.factory import open_radio, split_fault_options
 from swarm_agent.radios.udp import UdpBroadcastRadio
-from swarm_agent.sim.faults import FaultyRadio
 
 BCAST = "127.255.255.255"
 

@@ -14,13 +14,13 @@ from typing import Literal
 
 from test_agent import KEYRING, ORIGIN, PARAMS, _wall
 
+from swarm_agent.analysis.flight_report import write_flight_report
 from swarm_agent.core import messages as msg
 from swarm_agent.core.mission import MissionState
 from swarm_agent.radios.mem import MemoryMedium, MemoryRadio
 from swarm_agent.runtime.agent import Agent, AgentResult
 from swarm_agent.runtime.base_station import BASE_STATION_ID, BaseStation
 from swarm_agent.runtime.config import AgentConfig, LogSettings, SafetyLimits
-from swarm_agent.sim.flight_report import write_flight_report
 from swarm_agent.sim.vloop import run_virtual
 from swarm_agent.vehicles.factory import open_vehicle
 

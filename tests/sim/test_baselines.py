@@ -15,8 +15,8 @@ import pytest
 from swarm_agent.config.errors import ConfigError
 from swarm_agent.config.scenario import load_scenario_text
 from swarm_agent.core.params import PLANNER_NAMES
-from swarm_agent.sim.runner import run_scenario
-from swarm_agent.sim.sweep import load_grid, toml_dumps
+from swarm_agent.experiments.runner import run_scenario
+from swarm_agent.experiments.sweep import load_grid, toml_dumps
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -115,7 +115,7 @@ def test_the_baselines_grid_and_its_report(
 ) -> None:
     import importlib.util
 
-    from swarm_agent.sim.sweep import run_sweep
+    from swarm_agent.experiments.sweep import run_sweep
 
     grid = load_grid(REPO / "scenarios" / "grids" / "baselines.toml")
     names = [s.name for s in grid.setups]

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from swarm_agent.experiments.runner import run_scenario_file
 from swarm_agent.sim.channel import (
     CCA_S,
     MAC_MAX_CSMA_BACKOFFS,
@@ -18,7 +19,6 @@ from swarm_agent.sim.channel import (
     SharedChannel,
     airtime_s,
 )
-from swarm_agent.sim.runner import run_scenario_file
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[2]
 FRAME = bytes(66)

@@ -9,7 +9,7 @@ import random
 import pytest
 
 from swarm_agent.config import load_scenario_text
-from swarm_agent.sim.runner import run_scenario
+from swarm_agent.experiments.runner import run_scenario
 
 pytestmark = pytest.mark.slow
 

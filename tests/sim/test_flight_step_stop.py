@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from swarm_agent.config import load_scenario_text
-from swarm_agent.sim.runner import simulate
+from swarm_agent.experiments.runner import simulate
 from swarm_agent.sim.vloop import run_virtual
 
 CATCH_UP = """name = "catch-up"

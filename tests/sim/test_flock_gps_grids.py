@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from swarm_agent.sim.sweep import load_grid
+from swarm_agent.experiments.sweep import load_grid
 
 GRIDS = Path(__file__).resolve().parents[2] / "scenarios" / "grids"
 

@@ -9,7 +9,7 @@ from pathlib import Path
 from swarm_agent.config.scenario import load_scenario
 from swarm_agent.core import messages as msg
 from swarm_agent.core.mission import MissionState
-from swarm_agent.sim.runner import simulate
+from swarm_agent.experiments.runner import simulate
 from swarm_agent.sim.vloop import run_virtual
 
 SCENARIO = Path(__file__).parents[2] / "scenarios/relay/random50_200m_v2_r10_s1.toml"

@@ -15,8 +15,8 @@ from pathlib import Path
 import pytest
 from cdp_browser import Browser, find_chromium
 
-from swarm_agent.sim.trajectory import read_csv
-from swarm_agent.watch.replay import frame_indices
+from swarm_agent.analysis.replay import frame_indices
+from swarm_agent.analysis.trajectory import read_csv
 
 REPO = Path(__file__).resolve().parents[2]
 SHOTS = REPO / "out" / "browser"

@@ -11,13 +11,13 @@ from pathlib import Path
 
 import pytest
 
+from swarm_agent.analysis.trajectory import read_csv
 from swarm_agent.cli import main
 from swarm_agent.config.scenario import load_scenario
 from swarm_agent.core.geo import Origin
 from swarm_agent.core.messages import Keyring
+from swarm_agent.experiments.runner import run_scenario
 from swarm_agent.radios.base import Radio
-from swarm_agent.sim.runner import run_scenario
-from swarm_agent.sim.trajectory import read_csv
 from swarm_agent.watch.listen import WatchLog, listen, start_record
 from swarm_agent.watch.report import is_watch_log
 from swarm_agent.watch.view import SwarmView

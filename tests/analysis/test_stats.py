@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from swarm_agent.sim.stats import mean_ci
+from swarm_agent.analysis.stats import mean_ci
 
 
 @pytest.mark.parametrize(

@@ -1,38 +1,57 @@
-"""The ``sim://`` vehicle: a ``Vehicle`` backed by the built-in simulator's world.
-
-``SimVehicle`` is a handle on one vehicle of a ``swarm_agent.sim.world.SimWorld``;
-it behaves like a PX4 multicopter behind MAVSDK (flight-mode names, offboard
-preconditions and failsafe, take-off and landing that take their time) so the agent
-cannot tell it from the real thing. ``open_sim_vehicle`` makes a private
-one-vehicle world for ``sim://`` used on its own.
-
-Time comes only from the running loop, so the vehicle works in virtual time.
-"""
+"""The ``sim://`` vehicle: a ``Vehicle`` on one body of the simulated world, behaving like
+a PX4 multicopter behind MAVSDK; the world is known only through ``SimBody`` below."""
 
 from __future__ import annotations
 
 import asyncio
 import math
-from collections.abc import AsyncIterator, Mapping
-from typing import TYPE_CHECKING, Any
+from collections.abc import AsyncIterator
+from typing import Any, Protocol
 from urllib.parse import parse_qsl, urlsplit
 
 from swarm_agent.core.neighbours import Vec3
-from swarm_agent.core.params import BehaviourParams
-from swarm_agent.sim.models import CommandRejected, Mode
+from swarm_agent.sim.models import (
+    CommandRejected,
+    FloatArray,
+    GpsArrayModel,
+    Mode,
+    VehicleArrayModel,
+)
 from swarm_agent.vehicles.base import Telemetry, VehicleError
-
-if TYPE_CHECKING:
-    from swarm_agent.sim.world import SimWorld
 
 #: Telemetry rate, Hz (MAVSDK's default position rate is similar).
 TELEMETRY_HZ = 10.0
 
 
+class SimBody(Protocol):
+    """What a ``SimVehicle`` needs from its world (``swarm_agent.sim.world.SimWorld``)."""
+
+    ids: tuple[int, ...]
+    dt: float
+    vehicles: VehicleArrayModel
+    gps: GpsArrayModel
+    battery: FloatArray
+
+    @property
+    def running(self) -> bool: ...
+
+    def link_ok(self, i: int) -> bool: ...
+
+    def mode_change(self, i: int) -> asyncio.Future[None]: ...
+
+    def wake(self, i: int) -> None: ...
+
+    def flight_mode(self, i: int) -> str: ...
+
+    def reported_row(self, i: int, now: float) -> tuple[list[float], list[float], list[float]]: ...
+
+    async def run(self) -> None: ...
+
+
 class SimVehicle:
     """Vehicle ``index`` of a simulated world, behind the ``Vehicle`` protocol."""
 
-    def __init__(self, world: SimWorld, index: int, *, owns_world: bool = False) -> None:
+    def __init__(self, world: SimBody, index: int, *, owns_world: bool = False) -> None:
         self._world = world
         self._i = index
         self._owns_world = owns_world
@@ -277,30 +296,3 @@ def parse_sim_url(url: str) -> dict[str, Any]:
                 f"sim:// URL: unknown option {key!r} (known: start, seed, gps, id) in {url!r}"
             )
     return options
-
-
-def open_sim_vehicle(
-    url: str,
-    origin: tuple[float, float, float],
-    params: BehaviourParams | Mapping[str, float] | None = None,
-) -> SimVehicle:
-    """A vehicle in a private one-vehicle world; its physics starts on ``connect()``.
-
-    ``params`` supplies ``max_accel_mps2``, ``jerk_mps3`` and ``gps_hacc_m``.
-    """
-    from swarm_agent.sim.models import VehicleLimits
-    from swarm_agent.sim.world import SimWorld, VehicleSpec
-
-    options = parse_sim_url(url)
-    if params is None:
-        params = BehaviourParams()
-    elif not isinstance(params, BehaviourParams):
-        params = BehaviourParams().replace(**dict(params))
-    spec = VehicleSpec(
-        id=options["id"],
-        start_ne=options["start"],
-        gps_hacc_m=params.gps_hacc_m,
-        limits=VehicleLimits(max_accel_mps2=params.max_accel_mps2, jerk_mps3=params.jerk_mps3),
-    )
-    world = SimWorld([spec], origin, options["seed"], gps=options["gps"], keep_history=False)
-    return SimVehicle(world, 0, owns_world=True)

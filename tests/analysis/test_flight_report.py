@@ -15,19 +15,19 @@ from typing import Any
 import numpy as np
 import pytest
 
-from swarm_agent.cli import main
-from swarm_agent.config.scenario import load_scenario
-from swarm_agent.core.params import BehaviourParams
-from swarm_agent.runtime.logs import AgentLog, JsonlSink
-from swarm_agent.sim.flight_report import (
+from swarm_agent.analysis.flight_report import (
     FlightReportError,
     build_trajectory,
     load_logs,
     read_uav_log,
     write_flight_report,
 )
-from swarm_agent.sim.runner import run_scenario
-from swarm_agent.sim.trajectory import read_csv
+from swarm_agent.analysis.trajectory import read_csv
+from swarm_agent.cli import main
+from swarm_agent.config.scenario import load_scenario
+from swarm_agent.core.params import BehaviourParams
+from swarm_agent.experiments.runner import run_scenario
+from swarm_agent.runtime.logs import AgentLog, JsonlSink
 
 REPO = Path(__file__).resolve().parents[2]
 FIGURES = ("trajectories.png", "speed.png", "distance.png")

@@ -18,7 +18,7 @@ from contextlib import contextmanager
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from swarm_agent.sim.sweep import _Task
+    from swarm_agent.experiments.sweep.runlog import Task
 
 #: ``tcp://HOST:PORT`` (also ``tls://``), or ``local`` for a LocalCluster on this machine.
 ADDRESS = re.compile(r"^(tcp|tls)://[A-Za-z0-9.\-\[\]:]+:\d{1,5}$")
@@ -75,14 +75,14 @@ def open_client(address: str, *, workers: int, timeout_s: float) -> Iterator[Any
             cluster.close()
 
 
-def _run_batch(tasks: Sequence[_Task]) -> list[dict[str, Any]]:
-    """Fly the runs of one batch on a worker (``_execute`` never raises)."""
-    from swarm_agent.sim.sweep import _execute
+def _run_batch(tasks: Sequence[Task]) -> list[dict[str, Any]]:
+    """Fly the runs of one batch on a worker (``execute`` never raises)."""
+    from swarm_agent.experiments.sweep.runlog import execute
 
-    return [_execute(t) for t in tasks]
+    return [execute(t) for t in tasks]
 
 
-def batches(tasks: Sequence[_Task], size: int) -> list[list[_Task]]:
+def batches(tasks: Sequence[Task], size: int) -> list[list[Task]]:
     """``tasks`` cut into consecutive batches of at most ``size``."""
     if size < 1:
         raise ClusterError(f"--batch must be ≥ 1, got {size}")
@@ -91,7 +91,7 @@ def batches(tasks: Sequence[_Task], size: int) -> list[list[_Task]]:
 
 def run_batches(
     client: Any,
-    tasks: Sequence[_Task],
+    tasks: Sequence[Task],
     batch: int,
     record: Callable[[dict[str, Any]], None],
     advance: Callable[[int], None],
@@ -121,7 +121,7 @@ def run_batches(
             fut.cancel()
 
 
-def _failed_row(task: _Task, error: str) -> dict[str, Any]:
+def _failed_row(task: Task, error: str) -> dict[str, Any]:
     """The row of a run whose batch the cluster could not fly (e.g. its workers died)."""
     return {
         "setup": task.setup,

@@ -22,9 +22,9 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from swarm_agent.analysis.metrics import mission_mask, nearest_distances
+from swarm_agent.analysis.trajectory import Trajectory
 from swarm_agent.core.params import BehaviourParams
-from swarm_agent.sim.metrics import mission_mask, nearest_distances
-from swarm_agent.sim.trajectory import Trajectory
 
 #: At most this many animation frames.
 MAX_FRAMES = 400

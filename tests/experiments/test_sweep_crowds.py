@@ -9,8 +9,8 @@ from typing import Any
 import pytest
 
 from swarm_agent.core.params import BehaviourParams
-from swarm_agent.sim.runner import ideal_time_s
-from swarm_agent.sim.sweep import RUN_COLUMNS, metrics_to_row, read_runs, summarise
+from swarm_agent.experiments.runner import ideal_time_s
+from swarm_agent.experiments.sweep import RUN_COLUMNS, metrics_to_row, read_runs, summarise
 
 
 def metrics(violations: list[str], times: list[float | None], lost: int = 0) -> dict[str, Any]:

@@ -7,7 +7,7 @@
   lines at the safety distance, the reaction border (safety + reaction) and, when
   the scenario has flocks, the minimum, desired and maximum flock distances.
 
-Only mission samples are drawn (see ``swarm_agent.sim.metrics.mission_mask``).
+Only mission samples are drawn (see ``swarm_agent.analysis.metrics.mission_mask``).
 Matplotlib is used through its object API with the Agg canvas (no pyplot, no
 display, no global state), so rendering is safe in worker processes.
 """
@@ -23,9 +23,9 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from swarm_agent.analysis.metrics import BoolArray, mission_mask, nearest_distances
+from swarm_agent.analysis.trajectory import Trajectory
 from swarm_agent.core.params import BehaviourParams
-from swarm_agent.sim.metrics import BoolArray, mission_mask, nearest_distances
-from swarm_agent.sim.trajectory import Trajectory
 
 __all__ = [
     "GroupLayout",
@@ -191,7 +191,7 @@ def render_run(
 
 
 class GroupLayout(Protocol):
-    """How a group of setups is drawn (``swarm_agent.sim.sweep.GroupStyle``)."""
+    """How a group of setups is drawn (``swarm_agent.experiments.sweep.GroupStyle``)."""
 
     @property
     def name(self) -> str: ...

@@ -11,11 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from swarm_agent.analysis.metrics import UavOutcome, UavSpec, compute_metrics
+from swarm_agent.analysis.replay import MAX_FRAMES, figure, frame_indices, replay_html
+from swarm_agent.analysis.trajectory import Trajectory, read_csv
 from swarm_agent.cli import main
 from swarm_agent.core.params import BehaviourParams
-from swarm_agent.sim.metrics import UavOutcome, UavSpec, compute_metrics
-from swarm_agent.sim.trajectory import Trajectory, read_csv
-from swarm_agent.watch.replay import MAX_FRAMES, figure, frame_indices, replay_html
 
 REPO = Path(__file__).resolve().parents[2]
 

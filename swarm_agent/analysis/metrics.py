@@ -54,8 +54,8 @@ from typing import Any, TypeVar
 import numpy as np
 import numpy.typing as npt
 
+from swarm_agent.analysis.trajectory import Trajectory
 from swarm_agent.core.params import BehaviourParams
-from swarm_agent.sim.trajectory import Trajectory
 
 __all__ = [
     "AIRBORNE_M",

@@ -7,7 +7,13 @@ from __future__ import annotations
 
 import pytest
 
-from swarm_agent.sim.calibration import LEGS, SPEEDS, fly_lone_leg, ideal_time_s, markdown_table
+from swarm_agent.experiments.calibration import (
+    LEGS,
+    SPEEDS,
+    fly_lone_leg,
+    ideal_time_s,
+    markdown_table,
+)
 
 CASES = [(name, n, e, v) for name, n, e in LEGS for v in SPEEDS]
 

@@ -20,7 +20,7 @@ from typing import Any
 import pytest
 
 from swarm_agent.cli import main
-from swarm_agent.sim.sweep import SweepResult, load_grid, read_runs, run_sweep
+from swarm_agent.experiments.sweep import SweepResult, load_grid, read_runs, run_sweep
 
 pytest.importorskip("distributed")
 

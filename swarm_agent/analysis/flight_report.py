@@ -5,7 +5,7 @@ Input: a folder holding ``*.jsonl`` agent logs at any depth — ``swarm-agent fl
 collect``'s ``OUT/<host>/uav<ID>.jsonl`` (with ``OUT/fleet.json``), ``swarm-agent sim
 --logs``'s ``DIR/logs/`` or ``swarm-agent run``'s log directory. The outputs are those
 of ``swarm-agent sim`` (SPEC §10), computed by the same code
-(``swarm_agent.sim.metrics.compute_metrics``, ``swarm_agent.sim.figures.render_run``).
+(``swarm_agent.analysis.metrics.compute_metrics``, ``swarm_agent.analysis.figures.render_run``).
 
 - **Time base.** Each agent logs ``t`` (its monotonic loop clock) and ``ts`` (its wall
   clock). A session's samples are placed at ``t + median(ts − t)``: the wall clock,
@@ -39,9 +39,9 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from swarm_agent.analysis.metrics import UavOutcome, UavSpec, compute_metrics, write_metrics
+from swarm_agent.analysis.trajectory import Trajectory, write_csv
 from swarm_agent.core.params import BEHAVIOUR_KEYS, BehaviourParams
-from swarm_agent.sim.metrics import UavOutcome, UavSpec, compute_metrics, write_metrics
-from swarm_agent.sim.trajectory import Trajectory, write_csv
 
 __all__ = [
     "FlightReport",
@@ -512,12 +512,12 @@ def write_flight_report(
     out.mkdir(parents=True, exist_ok=True)
     paths = [write_csv(out / "trajectory.csv", traj), write_metrics(existing, metrics)]
     if figures:
-        from swarm_agent.sim.figures import render_run
+        from swarm_agent.analysis.figures import render_run
 
         goals = {log.uav_id: list(log.goals) for log in logs}
         paths += render_run(out, traj, metrics, logs[0].params, goals=goals)
     if replay:
-        from swarm_agent.watch.replay import write_replay
+        from swarm_agent.analysis.replay import write_replay
 
         goals = {log.uav_id: list(log.goals) for log in logs}
         paths.append(write_replay(out / "replay.html", traj, metrics, logs[0].params, goals))

@@ -5,7 +5,7 @@ The dissertation's ideal mission time of a leg is the trapezoid ``d/v + v/a`` wi
 same ``Agent`` with its coroutines, telemetry, planner and setpoint rates as every
 other run, ideal GPS, no radio loss, nobody else in the sky — and reports its mission
 time (the mission clock: START to entering the goal tolerance), the cruise speed
-reached and the horizontal path flown. ``tests/sim/test_calibration.py`` holds it to
+reached and the horizontal path flown. ``tests/experiments/test_calibration.py`` holds it to
 3 % on :data:`LEGS` × :data:`SPEEDS`;
 ``tools/calibration_table.py`` prints the README's table from it.
 """
@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from swarm_agent.config import load_scenario_text
-from swarm_agent.sim.runner import simulate
+from swarm_agent.experiments.runner import simulate
 from swarm_agent.sim.vloop import run_virtual
 
 __all__ = [

@@ -17,19 +17,19 @@ from typing import Any
 
 import numpy as np
 
+from swarm_agent.analysis.metrics import UavOutcome, UavSpec, compute_metrics
+from swarm_agent.analysis.outputs import write_run_outputs
+from swarm_agent.analysis.trajectory import Trajectory, TrajectoryRecorder
 from swarm_agent.config.scenario import Scenario, load_scenario
 from swarm_agent.core import messages as msg
 from swarm_agent.core.geo import Origin
 from swarm_agent.core.mission import MissionState
+from swarm_agent.experiments.faults import FaultPlan
 from swarm_agent.radios.base import Radio
 from swarm_agent.runtime.agent import Agent, AgentResult
 from swarm_agent.runtime.base_station import BASE_STATION_ID, BaseStation
 from swarm_agent.runtime.config import AgentConfig, LogSettings, SafetyLimits
-from swarm_agent.sim.faults import FaultPlan
-from swarm_agent.sim.metrics import UavOutcome, UavSpec, compute_metrics
 from swarm_agent.sim.models import GpsParams, VehicleLimits
-from swarm_agent.sim.outputs import write_run_outputs
-from swarm_agent.sim.trajectory import Trajectory, TrajectoryRecorder
 from swarm_agent.sim.vloop import run_virtual
 from swarm_agent.sim.world import SimWorld, VehicleSpec, WorldSample
 

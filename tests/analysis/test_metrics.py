@@ -10,9 +10,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-import swarm_agent.sim.metrics as metrics_mod
-from swarm_agent.core.params import BehaviourParams
-from swarm_agent.sim.metrics import (
+import swarm_agent.analysis.metrics as metrics_mod
+from swarm_agent.analysis.metrics import (
     UavOutcome,
     UavSpec,
     compute_metrics,
@@ -20,13 +19,14 @@ from swarm_agent.sim.metrics import (
     nearest_distances,
     write_metrics,
 )
-from swarm_agent.sim.trajectory import (
+from swarm_agent.analysis.trajectory import (
     BASE_COLUMNS,
     Trajectory,
     TrajectoryRecorder,
     read_csv,
     write_csv,
 )
+from swarm_agent.core.params import BehaviourParams
 
 DT = 0.1
 

@@ -17,10 +17,10 @@ from typing import Any
 
 import pytest
 
-import swarm_agent.sim.sweep as sweep_mod
+import swarm_agent.experiments.sweep.pool as sweep_pool
+from swarm_agent.analysis.stats import mean_ci
 from swarm_agent.cli import main
-from swarm_agent.sim.stats import mean_ci
-from swarm_agent.sim.sweep import (
+from swarm_agent.experiments.sweep import (
     RUN_COLUMNS,
     GridError,
     load_grid,
@@ -478,7 +478,7 @@ def test_sweep_and_report_verbs(
     monkeypatch: pytest.MonkeyPatch,
     capsys: pytest.CaptureFixture[str],
 ) -> None:
-    monkeypatch.setattr(sweep_mod, "default_runner", fake_runner)
+    monkeypatch.setattr(sweep_pool, "default_runner", fake_runner)
     grid = grid_file(scenes, '[[setup]]\nscenarios = ["../ca2/ca2_v1_*.toml"]\n')
     out = tmp_path / "o"
     argv = ["sweep", str(grid), "--out", str(out), "--repeat", "2", "--jobs", "1", "--no-progress"]
@@ -503,7 +503,7 @@ def test_sweep_verb_exit_codes(
     monkeypatch: pytest.MonkeyPatch,
     capsys: pytest.CaptureFixture[str],
 ) -> None:
-    monkeypatch.setattr(sweep_mod, "default_runner", fake_runner)
+    monkeypatch.setattr(sweep_pool, "default_runner", fake_runner)
     write_scenario(scenes / "ca2" / "boom.toml", "boom", 2, 10)
     grid = grid_file(scenes, '[[setup]]\nscenario = "../ca2/boom.toml"\n')
     argv = ["sweep", str(grid), "--out", str(tmp_path / "o"), "--repeat", "2", "--jobs", "1"]

@@ -7,8 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from swarm_agent.core.params import BehaviourParams
-from swarm_agent.sim.figures import (
+from swarm_agent.analysis.figures import (
     new_figure,
     plot_distance,
     plot_speed,
@@ -16,9 +15,10 @@ from swarm_agent.sim.figures import (
     render_run,
     render_summary,
 )
-from swarm_agent.sim.metrics import UavOutcome, UavSpec, compute_metrics
-from swarm_agent.sim.sweep import GroupStyle
-from swarm_agent.sim.trajectory import Trajectory, TrajectoryRecorder
+from swarm_agent.analysis.metrics import UavOutcome, UavSpec, compute_metrics
+from swarm_agent.analysis.trajectory import Trajectory, TrajectoryRecorder
+from swarm_agent.core.params import BehaviourParams
+from swarm_agent.experiments.sweep import GroupStyle
 
 PNG = b"\x89PNG\r\n\x1a\n"
 

@@ -42,6 +42,8 @@ import numpy as np
 import numpy.typing as npt
 from pydantic import TypeAdapter, ValidationError
 
+from swarm_agent.analysis.metrics import UavOutcome, UavSpec, compute_metrics
+from swarm_agent.analysis.trajectory import Trajectory
 from swarm_agent.config.errors import from_validation_error
 from swarm_agent.config.scenario import (
     FAULT_KINDS,
@@ -66,9 +68,7 @@ from swarm_agent.core.neighbour_table import NeighbourTable
 from swarm_agent.core.neighbours import Vec3
 from swarm_agent.radios.base import Radio, RadioStats
 from swarm_agent.runtime.config import AgentConfig
-from swarm_agent.sim.metrics import UavOutcome, UavSpec, compute_metrics
 from swarm_agent.sim.models import Mode
-from swarm_agent.sim.trajectory import Trajectory
 from swarm_agent.sim.vloop import VirtualTimeEventLoop
 from swarm_agent.vehicles.base import Telemetry, Vehicle
 

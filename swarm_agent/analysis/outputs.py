@@ -7,9 +7,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from swarm_agent.analysis.metrics import write_metrics
+from swarm_agent.analysis.trajectory import Trajectory, write_csv
 from swarm_agent.config.scenario import Scenario
-from swarm_agent.sim.metrics import write_metrics
-from swarm_agent.sim.trajectory import Trajectory, write_csv
 
 
 def write_run_outputs(
@@ -29,10 +29,10 @@ def write_run_outputs(
     goals = {u.id: [tuple(g) for g in u.goals] for u in scenario.uavs}
     params = scenario.params_for(scenario.uavs[0])
     if figures:
-        from swarm_agent.sim.figures import render_run
+        from swarm_agent.analysis.figures import render_run
 
         render_run(out_dir, trajectory, metrics, params, goals=goals)
     if replay:
-        from swarm_agent.watch.replay import write_replay
+        from swarm_agent.analysis.replay import write_replay
 
         write_replay(out_dir / "replay.html", trajectory, metrics, params, goals)
