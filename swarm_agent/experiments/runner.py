@@ -20,6 +20,7 @@ import numpy as np
 from swarm_agent.analysis.metrics import UavOutcome, UavSpec, compute_metrics
 from swarm_agent.analysis.outputs import write_run_outputs
 from swarm_agent.analysis.trajectory import Trajectory, TrajectoryRecorder
+from swarm_agent.config.plan import plan_run
 from swarm_agent.config.scenario import Scenario, load_scenario
 from swarm_agent.core import messages as msg
 from swarm_agent.core.geo import Origin
@@ -63,11 +64,6 @@ def _keyring(seed: int) -> msg.Keyring:
     return msg.Keyring({1: hashlib.sha256(f"swarm-agent sim {seed}".encode()).digest()})
 
 
-def _origin(scenario: Scenario) -> Origin:
-    o = scenario.world.origin
-    return Origin(float(o.lat_deg), float(o.lon_deg), float(o.alt_amsl_m))
-
-
 async def simulate(
     scenario: Scenario,
     seed: int,
@@ -83,13 +79,14 @@ async def simulate(
     base station broadcasts (to all, once each, as ``swarm-agent base`` does three
     times), e.g. ``[(20.0, Command.LAND)]``."""
     loop = asyncio.get_running_loop()
-    origin = _origin(scenario)
-    uavs = scenario.uavs
-    params = {u.id: scenario.params_for(u) for u in uavs}
+    plan = plan_run(scenario)
+    origin = plan.origin
+    uavs = plan.uavs
+    params = {u.id: u.params for u in plan.uavs}
     specs = [
         VehicleSpec(
             id=u.id,
-            start_ne=(float(u.start[0]), float(u.start[1])),
+            start_ne=u.start_ne,
             gps_hacc_m=params[u.id].gps_hacc_m,
             limits=VehicleLimits(
                 max_accel_mps2=params[u.id].max_accel_mps2, jerk_mps3=params[u.id].jerk_mps3
@@ -129,14 +126,18 @@ async def simulate(
 
     agents: list[Agent] = []
     for k, u in enumerate(uavs):
-        p = params[u.id]
+        p = u.params
         cfg = AgentConfig(
             uav_id=u.id,
             origin=origin,
-            goals_ne=tuple((float(g[0]), float(g[1])) for g in u.goals),
+            goals_ne=u.goals_ne,
             params=p,
             flock=u.flock,
-            safety=SafetyLimits(geofence_radius_m=10_000.0, max_altitude_m=p.altitude_m + 50.0),
+            safety=SafetyLimits(
+                geofence_radius_m=u.geofence_radius_m,
+                min_altitude_m=u.min_altitude_m,
+                max_altitude_m=u.max_altitude_m,
+            ),
             logging=LogSettings(dir=log_dir, console=False),
             setpoint_hz=(
                 float(w.setpoint_hz)
@@ -263,7 +264,7 @@ async def simulate(
     uav_specs = [UavSpec.from_params(u.id, u.flock, params[u.id]) for u in uavs]
     metrics = compute_metrics(traj, uav_specs, outcomes, scenario=scenario.name, seed=seed)
     for u, row in zip(uavs, metrics["uavs"], strict=True):
-        row["ideal_time_s"] = round(ideal_time_s(u.start, u.goals, params[u.id]), 4)
+        row["ideal_time_s"] = round(ideal_time_s(u.start_ne, u.goals_ne, u.params), 4)
     metrics["timed_out"] = timed_out
     metrics["alarms"] = {str(r.uav_id): r.alarm_reason for r in results if r.alarm_reason}
     metrics["goal_blocked"] = {
