@@ -15,7 +15,7 @@ extra, s), ``radio_channel`` (``shared``/``off``: the shared 802.15.4 channel),
 ``seed`` (run seed when ``--seed`` is not given) and ``origin`` (the geodetic origin
 the simulated GPS and the wire format use).
 
-Fault injection (``[[fault]]`` tables, applied by ``swarm_agent.sim.faults``): each
+Fault injection (``[[fault]]`` tables, applied by ``swarm_agent.experiments.faults``): each
 has a ``kind`` and that kind's fields, see the ``Fault*`` models below and
 ``FAULT_KINDS``. Times: ``at_s`` counts from the mission start (the first UAV to
 enter FLYING); without ``at_s`` a fault acts from the beginning of the run.
@@ -25,8 +25,7 @@ without ``uav`` act on every UAV's receiver.
 ``load_scenario`` validates and raises ``ConfigError`` naming the file, the UAV
 (``uav[2] (id 3).goals``) and the field. Things that are legal but probably not
 meant (UAVs starting inside each other's safety distance, flock members with
-different goals) go to ``Scenario.warnings``. May import pydantic, the standard
-library, ``swarm_agent.core.params`` and ``swarm_agent.config``.
+different goals) go to ``Scenario.warnings``.
 """
 
 from __future__ import annotations
@@ -322,7 +321,7 @@ class Scenario(ConfigModel):
     uav: Annotated[list[UavSpec], Field(min_length=1)]
     """The UAVs (``[[uav]]`` tables)."""
     fault: list[FaultSpec] = Field(default_factory=list)
-    """Injected faults (``[[fault]]`` tables, ``swarm_agent.sim.faults``)."""
+    """Injected faults (``[[fault]]`` tables, ``swarm_agent.experiments.faults``)."""
 
     _source: str = PrivateAttr(default="<scenario>")
     _warnings: list[str] = PrivateAttr(default_factory=list)

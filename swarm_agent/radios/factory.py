@@ -19,8 +19,6 @@ reorder, silent) and ``fault_seed=N``; the UDP and XBee URLs also take the short
 ``FaultyRadio`` (``sim.faults.url_fault_radio``, imported only then).
 
 ``open_radio`` only constructs the radio; ``await radio.open()`` opens it.
-May import ``radios`` modules and the standard library (and ``sim.faults`` lazily, for
-a URL that names faults).
 """
 
 from __future__ import annotations
@@ -135,7 +133,7 @@ def open_radio(
     radio = _open_radio(inner_url, node_id=node_id, mem_media=mem_media)
     if not faults:
         return radio
-    from swarm_agent.sim.faults import url_fault_radio
+    from swarm_agent.experiments.faults import url_fault_radio
 
     return url_fault_radio(radio, faults, node_id=node_id, seed=seed, source=f"radio URL {url!r}")
 

@@ -1,7 +1,6 @@
 """``swarm-agent sim --realtime --web HOST:PORT``: the live page of a simulated flight,
 fed by what the simulated base station's radio hears (as ``base watch`` would at the
-origin). May import ``swarm_agent.watch``, ``swarm_agent.config``, ``swarm_agent.core``,
-``swarm_agent.radios`` and ``swarm_agent.sim.runner``."""
+origin)."""
 
 from __future__ import annotations
 
@@ -12,8 +11,8 @@ from collections.abc import Callable
 from swarm_agent.config.scenario import Scenario
 from swarm_agent.core import messages as msg
 from swarm_agent.core.geo import Origin
+from swarm_agent.experiments.runner import Observer
 from swarm_agent.radios.base import Radio
-from swarm_agent.sim.runner import Observer
 from swarm_agent.watch.listen import listen
 from swarm_agent.watch.view import SwarmView
 from swarm_agent.watch.web import LivePage, bound_url, parse_host_port

@@ -6,8 +6,7 @@ a cursor at the same instant; the violations marked on both. A time slider and p
 Frames are downsampled to at most ``MAX_FRAMES`` (the trajectory's own 10 Hz for short
 runs), so a 100-UAV, 10-minute run stays a few megabytes. The figure is written as
 plotly JSON directly (no plotly Python figure objects: validating them is slow).
-May import numpy, plotly (for its JavaScript only), ``swarm_agent.sim`` and
-``swarm_agent.core.params``."""
+"""
 
 from __future__ import annotations
 
@@ -23,9 +22,9 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from swarm_agent.analysis.metrics import mission_mask, nearest_distances
+from swarm_agent.analysis.trajectory import Trajectory
 from swarm_agent.core.params import BehaviourParams
-from swarm_agent.sim.metrics import mission_mask, nearest_distances
-from swarm_agent.sim.trajectory import Trajectory
 
 #: At most this many animation frames.
 MAX_FRAMES = 400

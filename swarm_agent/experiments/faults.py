@@ -25,9 +25,7 @@ neighbour expiries), in loop time like ``trajectory.csv``.
 For real radios (``swarm-agent run``, ``swarm-agent base``), ``parse_fault_option``
 reads the compact form ``loss:p=0.3;latency:mean_s=0.5,jitter_s=0.2`` (the value of a
 radio URL's ``fault=`` option, see ``radios.factory``) into the same specs, and
-``url_fault_radio`` puts a radio behind them. May import numpy, the standard library,
-``swarm_agent.config``, ``swarm_agent.core``, the radio and vehicle interfaces and
-``swarm_agent.sim``.
+``url_fault_radio`` puts a radio behind them.
 """
 
 from __future__ import annotations
@@ -44,6 +42,8 @@ import numpy as np
 import numpy.typing as npt
 from pydantic import TypeAdapter, ValidationError
 
+from swarm_agent.analysis.metrics import UavOutcome, UavSpec, compute_metrics
+from swarm_agent.analysis.trajectory import Trajectory
 from swarm_agent.config.errors import from_validation_error
 from swarm_agent.config.scenario import (
     FAULT_KINDS,
@@ -68,9 +68,7 @@ from swarm_agent.core.neighbour_table import NeighbourTable
 from swarm_agent.core.neighbours import Vec3
 from swarm_agent.radios.base import Radio, RadioStats
 from swarm_agent.runtime.config import AgentConfig
-from swarm_agent.sim.metrics import UavOutcome, UavSpec, compute_metrics
 from swarm_agent.sim.models import Mode
-from swarm_agent.sim.trajectory import Trajectory
 from swarm_agent.sim.vloop import VirtualTimeEventLoop
 from swarm_agent.vehicles.base import Telemetry, Vehicle
 
