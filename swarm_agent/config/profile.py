@@ -12,7 +12,6 @@ Also defines the pieces the scenario loader shares (``BehaviourKeys``, ``GeoPoin
 
 from __future__ import annotations
 
-import ipaddress
 import math
 import re
 from collections.abc import Callable
@@ -61,8 +60,6 @@ VEHICLE_SCHEMES: tuple[str, ...] = (
     "tcpout",
     "serial",
 )
-#: Radio URL schemes: UDP on Wi-Fi/SITL, XBee on hardware, in-process channel in tests.
-RADIO_SCHEMES: tuple[str, ...] = ("udp-broadcast", "udp-multicast", "xbee", "mem")
 
 Number = Annotated[float, Strict()]
 """A finite number (TOML integer or float; strings and booleans are refused)."""
@@ -280,30 +277,20 @@ def check_vehicle_url(url: str) -> str:
 
 
 def check_radio_url(url: str) -> str:
-    """Validate a radio URL (``udp-broadcast://:47000``, ``xbee:///dev/ttyUSB0?baud=115200``)."""
-    parts = _split_url(url, RADIO_SCHEMES, "udp-broadcast://:47000")
-    if parts.scheme == "mem":
-        if not parts.netloc:
-            raise _url_error(url, "needs a channel name, as in mem://fleet")
-    elif parts.scheme == "xbee":
-        if not (parts.netloc + parts.path):
-            raise _url_error(url, "needs a serial device, as in xbee:///dev/ttyUSB0?baud=115200")
-        baud = _query(url, parts).get("baud")
-        if baud is not None and not (baud.isdigit() and int(baud) > 0):
-            raise _url_error(url, "baud must be a positive integer")
-    else:
-        _port(url, parts)
-        if parts.scheme == "udp-multicast":
-            host = parts.hostname or ""
-            try:
-                multicast = ipaddress.ip_address(host).is_multicast
-            except ValueError:
-                multicast = False
-            if not multicast:
-                raise _url_error(
-                    url, "needs a multicast group address, as in udp-multicast://239.255.0.1:47000"
-                )
-    return url
+    """Validate a radio URL by asking its driver (``radios.factory.check_radio_url``)."""
+    if "://" not in url:
+        raise PydanticCustomError(
+            "config_url",
+            "must be a URL like {example} (got {got})",
+            {"example": "udp-broadcast://:47000", "got": show(url)},
+        )
+    from swarm_agent.radios.base import RadioError
+    from swarm_agent.radios.factory import check_radio_url as driver_check
+
+    try:
+        return driver_check(url)
+    except (ValueError, RadioError) as exc:
+        raise PydanticCustomError("config_url", "{why}", {"why": str(exc)}) from None
 
 
 # ---------------------------------------------------------------------------- sections

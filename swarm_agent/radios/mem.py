@@ -12,8 +12,13 @@ from __future__ import annotations
 import asyncio
 import random
 from collections.abc import AsyncIterator, Callable
+from urllib.parse import urlsplit
 
 from swarm_agent.radios.base import RadioError, RadioStats, frames_until_closed
+from swarm_agent.radios.url import integer, number, query
+
+#: The URL schemes this driver opens (``open_url``).
+SCHEMES = ("mem",)
 
 DEFAULT_MAX_FRAME_BYTES = 100
 """As an XBee 802.15.4 frame, so the simulated fleet meets the real limit."""
@@ -134,3 +139,34 @@ class MemoryRadio:
         self.closed = True
         self.medium._detach(self)
         self._queue.put_nowait(None)
+
+
+def open_url(
+    url: str, *, node_id: int, mem_media: dict[str, MemoryMedium] | None = None
+) -> MemoryRadio:
+    """``mem://NAME[?loss=P&latency=S&seed=N]``: a radio on the medium NAME of
+    ``mem_media`` (created on first use with the given options; later URLs naming the same
+    medium must not set options)."""
+    parts = urlsplit(url)
+    name = parts.netloc
+    if not name or parts.path not in ("", "/"):
+        raise ValueError(f"radio URL {url!r}: expected mem://NAME")
+    if mem_media is None:
+        raise ValueError(
+            f"radio URL {url!r}: mem:// radios only exist inside one process "
+            "(the simulator); use udp-broadcast:// or xbee:// here"
+        )
+    q = query(url, parts, ("loss", "latency", "seed"))
+    medium = mem_media.get(name)
+    if medium is None:
+        medium = MemoryMedium(
+            loss=number(url, "loss", q.get("loss", "0"), float),
+            latency_s=number(url, "latency", q.get("latency", "0"), float),
+            seed=integer(url, "seed", q.get("seed", "0")),
+        )
+        mem_media[name] = medium
+    elif q:
+        raise ValueError(
+            f"radio URL {url!r}: medium {name!r} already exists; set its options only once"
+        )
+    return MemoryRadio(medium, node_id)

@@ -41,9 +41,13 @@ import socket
 import struct
 import sys
 from collections.abc import AsyncIterator
+from urllib.parse import urlsplit
 
 from swarm_agent.radios.base import FrameFilter, RadioError, RadioStats, frames_until_closed
+from swarm_agent.radios.url import host_port, integer, query
 
+#: The URL schemes this driver opens (``open_url``).
+SCHEMES = ("udp-broadcast", "udp-multicast")
 DEFAULT_BROADCAST_ADDR = "255.255.255.255"
 DEFAULT_MTU = 100
 """Same as an XBee 802.15.4 payload, so a fleet on UDP behaves as on XBee."""
@@ -406,3 +410,30 @@ class UdpMulticastRadio(_UdpRadio):
 
     def _hint(self, exc: OSError) -> str:
         return "" if self.iface else " (on one machine add ?iface=127.0.0.1)"
+
+
+def open_url(url: str, *, node_id: int = 0, mem_media: object = None) -> _UdpRadio:
+    """``udp-broadcast://[ADDR]:PORT[?iface=LOCAL&mtu=N]`` (ADDR defaults to
+    255.255.255.255) or ``udp-multicast://GROUP:PORT[?ttl=1&iface=ADDR&mtu=N]``."""
+    parts = urlsplit(url)
+    scheme = parts.scheme
+    if scheme == "udp-broadcast":
+        q = query(url, parts, ("iface", "mtu"))
+        addr, port = host_port(url, parts, DEFAULT_BROADCAST_ADDR)
+        return UdpBroadcastRadio(
+            port,
+            addr,
+            iface=q.get("iface"),
+            mtu=integer(url, "mtu", q.get("mtu", str(DEFAULT_MTU))),
+        )
+    if scheme == "udp-multicast":
+        q = query(url, parts, ("ttl", "iface", "mtu"))
+        group, port = host_port(url, parts, None)
+        return UdpMulticastRadio(
+            group,
+            port,
+            ttl=integer(url, "ttl", q.get("ttl", "1")),
+            iface=q.get("iface"),
+            mtu=integer(url, "mtu", q.get("mtu", str(DEFAULT_MTU))),
+        )
+    raise ValueError(f"radio URL {url!r}: not a UDP radio URL (schemes: {', '.join(SCHEMES)})")

@@ -45,6 +45,9 @@ from serial import SerialException
 
 from swarm_agent.radios.base import RadioError, RadioStats
 
+#: The URL schemes this driver opens (``open_url``, ``from_url``).
+SCHEMES = ("xbee",)
+
 SPEC_MAX_FRAME_BYTES = 100
 """SPEC §6: one message fits the 100-byte payload of one XBee 802.15.4 frame."""
 
@@ -355,3 +358,8 @@ def from_url(url: str) -> XBeeRadio:
                 f"got {options['timeout']!r}"
             )
     return XBeeRadio(port, baud, timeout_s=timeout_s)
+
+
+def open_url(url: str, *, node_id: int = 0, mem_media: object = None) -> XBeeRadio:
+    """The driver's entry point for ``radios.factory``: ``from_url``."""
+    return from_url(url)

@@ -157,12 +157,13 @@ def test_missing_sections_are_named(profile_dir: Path) -> None:
         ("vehicle", "serial:///dev/ttyACM0:fast", "baud rate"),
         ("vehicle", "sim://?start=1", "start must be two numbers"),
         ("vehicle", "sim://host", "sim:// takes options only"),
-        ("radio", "udp://:47000", 'unknown scheme "udp"'),
-        ("radio", "udp-broadcast://", "needs a port"),
-        ("radio", "udp-multicast://10.0.0.1:47000", "multicast group"),
-        ("radio", "xbee://", "needs a serial device"),
+        ("radio", "udp://:47000", "unknown scheme 'udp'"),
+        ("radio", "udp-broadcast://", "a port is required"),
+        ("radio", "udp-multicast://10.0.0.1:47000", "224.0.0.0/4"),
+        ("radio", "xbee://", "names no serial port"),
         ("radio", "xbee:///dev/ttyUSB0?baud=fast", "baud must be a positive integer"),
-        ("radio", "mem://", "needs a channel name"),
+        ("radio", "mem://", "expected mem://NAME"),
+        ("radio", "udp-broadcast://:47000?colour=red", "unknown option 'colour'"),
     ],
 )
 def test_bad_urls_are_named(profile_dir: Path, section: str, url: str, fragment: str) -> None:
