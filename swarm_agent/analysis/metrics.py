@@ -44,8 +44,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -56,6 +54,7 @@ import numpy.typing as npt
 
 from swarm_agent.analysis.trajectory import Trajectory
 from swarm_agent.core.params import BehaviourParams
+from swarm_agent.files import atomic_write_text
 
 __all__ = [
     "AIRBORNE_M",
@@ -395,12 +394,4 @@ def write_metrics(path: str | Path, metrics: Mapping[str, Any]) -> Path:
     """Write ``metrics.json`` atomically (temp file in the same dir + ``os.replace``)."""
     path = Path(path)
     text = json.dumps(metrics, indent=2, allow_nan=False) + "\n"
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return atomic_write_text(path, text)

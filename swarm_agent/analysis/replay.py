@@ -13,8 +13,6 @@ from __future__ import annotations
 import html
 import json
 import math
-import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -25,6 +23,7 @@ import numpy.typing as npt
 from swarm_agent.analysis.metrics import mission_mask, nearest_distances
 from swarm_agent.analysis.trajectory import Trajectory
 from swarm_agent.core.params import BehaviourParams
+from swarm_agent.files import atomic_write_text
 
 #: At most this many animation frames.
 MAX_FRAMES = 400
@@ -111,16 +110,7 @@ def write_replay(
     """Write ``replay.html`` for ``traj`` (atomically); returns ``path``."""
     page = replay_html(traj, metrics, params, goals, max_frames=max_frames)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(page)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return atomic_write_text(path, page, mode=0o644)
 
 
 def figure(

@@ -17,14 +17,14 @@ file in the same directory, then ``os.replace``.
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from collections.abc import Collection, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
+
+from swarm_agent.files import atomic_write_text
 
 __all__ = [
     "BASE_COLUMNS",
@@ -287,18 +287,6 @@ class TrajectoryRecorder:
         return write_csv(path, self.trajectory())
 
 
-def _atomic_write_text(path: Path, chunks: Iterable[str]) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            for chunk in chunks:
-                fh.write(chunk)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def write_csv(path: str | Path, traj: Trajectory) -> Path:
     """Write a trajectory as CSV atomically (temp file in the same dir + ``os.replace``)."""
     path = Path(path)
@@ -332,7 +320,7 @@ def write_csv(path: str | Path, traj: Trajectory) -> Path:
                     cols.append(vals.tolist())
             yield "".join([fmt % row + "\n" for row in zip(*cols, strict=True)])
 
-    _atomic_write_text(path, chunks())
+    atomic_write_text(path, chunks())
     return path
 
 

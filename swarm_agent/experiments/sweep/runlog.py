@@ -6,8 +6,6 @@ import csv
 import io
 import json
 import math
-import os
-import tempfile
 import time
 import traceback
 from collections.abc import Callable, Iterable, Mapping
@@ -16,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from swarm_agent.experiments.sweep.grid import GridError
+from swarm_agent.files import atomic_write_text
 
 #: run_scenario_file(path, seed, out_dir, figures) -> metrics dict (SPEC §10).
 Runner = Callable[[Path, int, "Path | None", bool], Mapping[str, Any]]
@@ -91,14 +90,7 @@ _JSON_COLUMNS = frozenset({"uavs_json", "flocks_json"})
 
 
 def atomic_write(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic_write_text(path, text)
 
 
 def _encode(column: str, value: Any) -> str:
