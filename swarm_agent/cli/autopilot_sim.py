@@ -51,6 +51,13 @@ def register(subparsers: Any) -> None:
         "--gps-hacc", type=float, default=0.7, help="reported GPS horizontal accuracy, m"
     )
     parser.add_argument(
+        "--mode-report-delay",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="report a new flight mode in the heartbeat S seconds late (default 0)",
+    )
+    parser.add_argument(
         "--mavsdk-log",
         choices=("debug", "info", "warn", "error"),
         default="warn",
@@ -98,6 +105,7 @@ def run(args: argparse.Namespace) -> int:
             truth_log=args.truth_log,
             params=_params(args.param),
             gps_hacc_m=args.gps_hacc,
+            mode_report_delay_s=args.mode_report_delay,
         )
     except ValueError as exc:
         raise UsageError(str(exc)) from exc

@@ -31,6 +31,7 @@ from swarm_agent.core.mission import (
     MissionState,
     alarm_cause,
 )
+from swarm_agent.core.mode_watch import ModeWatch
 from swarm_agent.core.neighbour_table import NeighbourTable, neighbour_state_from_flocam
 from swarm_agent.core.neighbours import Vec3
 from swarm_agent.core.planner import Decision
@@ -151,7 +152,7 @@ class Agent:
         )
         self._tg_tasks: list[asyncio.Task[None]] = []
         self._offboard_on = False
-        self._mode_grace_s = 0.0
+        self.mode_watch = ModeWatch("OFFBOARD")
         self._last_ts: float | None = None
         self.goal_watch = GoalBlockWatch(
             config.safety.goal_blocked_s,
@@ -382,6 +383,7 @@ class Agent:
             state = await self._wait_state(lambda s: s is not S.FLYING)
             self.streaming = False
             self._offboard_on = False
+            self.mode_watch.stop()
             if state is S.AT_START:  # STOP: hold here until START again
                 await self._step(self.vehicle.hold(), cfg.safety.command_timeout_s)
                 continue
@@ -397,14 +399,19 @@ class Agent:
         await self._step(self.vehicle.start_offboard(), self.cfg.safety.command_timeout_s)
         self.mission.restart_clock(self.now())
         self._offboard_on = True
-        # Telemetry may lag the mode switch by a report or two.
-        self._mode_grace_s = self.now() + 1.0
-        self.log.info("offboard", setpoint=list(self.setpoint_ned))
+        # Acknowledged; the mode shows with the next heartbeats (core/mode_watch.py).
+        self.mode_watch.start(self.now())
+        self.log.info(
+            "offboard",
+            setpoint=list(self.setpoint_ned),
+            mode_grace_s=round(self.mode_watch.grace_s, 3),
+        )
 
     async def _land_and_finish(self) -> None:
         S = MissionState
         self.streaming = False
         self._offboard_on = False
+        self.mode_watch.stop()
         airborne = self.telem is not None and self.telem.in_air
         if self.mission.state is S.ALARM:
             action = "land"
@@ -478,6 +485,7 @@ class Agent:
         last_log = -math.inf
         async for t in self.vehicle.telemetry():
             self.telem = t
+            self.mode_watch.report(t.flight_mode, t.mode_report_s)
             now = self.now()
             if now - last_log >= period and self.log.sink is not None:
                 last_log = now
@@ -777,5 +785,5 @@ class Agent:
                     self.alarm(f"geofence: {r:.1f} m from origin > {lim.geofence_radius_m} m")
                 elif not (lim.min_altitude_m <= alt <= lim.max_altitude_m):
                     self.alarm(f"geofence: altitude {alt:.1f} m outside band")
-                elif self._offboard_on and t.flight_mode != "OFFBOARD" and now > self._mode_grace_s:
-                    self.alarm(f"flight mode changed to {t.flight_mode} (pilot took over?)")
+                elif self._offboard_on and (mode := self.mode_watch.check(now)) is not None:
+                    self.alarm(mode)

@@ -47,6 +47,9 @@ can be set with ``--param NAME=VALUE`` or over MAVLink):
   acceleration fields are ignored, and setpoints that ignore the position are
   dropped. Speed: as PX4 in offboard, the horizontal speed is capped by the parameter
   ``MPC_XY_VEL_MAX`` (default 12 m/s, and the vehicle model's own ceiling).
+- The heartbeat carries the mode, at MAVSDK's 1 Hz; ``--mode-report-delay S`` reports
+  a new mode S seconds late on top (the ack comes at once), to test the agent's
+  patience after offboard starts.
 - DO_CHANGE_SPEED (178) answers UNSUPPORTED (PX4 applies it to missions, not
   offboard).
 
@@ -237,8 +240,14 @@ class AutopilotCore:
         *,
         home_alt_amsl_m: float = 0.0,
         seed: int = 0,
+        mode_report_delay_s: float = 0.0,
     ) -> None:
+        if not (math.isfinite(mode_report_delay_s) and mode_report_delay_s >= 0):
+            raise ValueError(f"mode_report_delay_s: must be >= 0, got {mode_report_delay_s}")
         self.params = check_params(params or {})
+        self.mode_report_delay_s = mode_report_delay_s
+        """How long after a mode change the heartbeat still reports the old mode."""
+        self._mode_changes: collections.deque[tuple[float, str]] = collections.deque(maxlen=64)
         self.home_ned: Vec3 = start_ned
         self.home_alt_amsl_m = home_alt_amsl_m
         """Altitude of home above mean sea level (NAV_TAKEOFF's param7 is AMSL)."""
@@ -287,6 +296,22 @@ class AutopilotCore:
         if phys == "LAND":
             return "LAND"
         return self._selected
+
+    def reported_mode(self, now: float) -> str:
+        """The mode the heartbeat reports at ``now``: ``mode`` as it was
+        ``mode_report_delay_s`` ago (a change counts from the first call that sees it)."""
+        mode = self.mode
+        if self.mode_report_delay_s == 0.0:
+            return mode
+        changes = self._mode_changes
+        if not changes or changes[-1][1] != mode:
+            changes.append((now, mode))
+        shown = changes[0][1]
+        for t, m in changes:
+            if t > now - self.mode_report_delay_s:
+                break
+            shown = m
+        return shown
 
     @property
     def landed_state(self) -> str:
@@ -382,6 +407,8 @@ class AutopilotCore:
         result = self._do(self._phys.hold)
         if result[0] == MAV_RESULT_ACCEPTED:
             self._selected = name
+            # Chosen, not a failsafe: ``step`` must not read it as an offboard loss.
+            self._prev_phys_mode = self._phys.mode
         return result
 
     def _arm_disarm(self, now: float, arm: bool, force: bool) -> tuple[int, str]:
@@ -484,6 +511,9 @@ class SimConfig:
     gps_hacc_m: float = 0.7
     """Horizontal accuracy reported in GPS_RAW_INT (the position itself is exact)."""
     seed: int = 0
+    mode_report_delay_s: float = 0.0
+    """Report a new flight mode in the heartbeat this late (an autopilot that acks a
+    mode switch before its heartbeats show it)."""
 
     def __post_init__(self) -> None:
         if not 1 <= self.sysid <= 254:
@@ -492,6 +522,8 @@ class SimConfig:
             raise ValueError(f"start: must be finite, got {self.start_ne}")
         if not (math.isfinite(self.gps_hacc_m) and self.gps_hacc_m >= 0):
             raise ValueError(f"gps_hacc_m: must be >= 0, got {self.gps_hacc_m}")
+        if not (math.isfinite(self.mode_report_delay_s) and self.mode_report_delay_s >= 0):
+            raise ValueError(f"mode_report_delay_s: must be >= 0, got {self.mode_report_delay_s}")
         check_params(self.params)
 
 
@@ -523,7 +555,11 @@ class AutopilotSim:
         n, e = config.start_ne
         self.home_geodetic = self.origin.to_geodetic(n, e, 0.0)
         self.core = AutopilotCore(
-            (n, e, 0.0), config.params, home_alt_amsl_m=self.home_geodetic[2], seed=config.seed
+            (n, e, 0.0),
+            config.params,
+            home_alt_amsl_m=self.home_geodetic[2],
+            seed=config.seed,
+            mode_report_delay_s=config.mode_report_delay_s,
         )
         self._log: IO[str] | None = None
         self._applied: tuple[str, bool] | None = None
@@ -581,7 +617,8 @@ class AutopilotSim:
         """Write armed flag and PX4 custom mode into the heartbeat, if they changed."""
         from mavsdk.plugins.action_server import ActionServer, FlightMode
 
-        state = (self.core.mode, self.core.armed)
+        now = asyncio.get_running_loop().time()
+        state = (self.core.reported_mode(now), self.core.armed)
         if state == self._applied:
             return
         # Short-lived on purpose: see the module docstring.

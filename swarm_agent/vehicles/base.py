@@ -40,6 +40,9 @@ class Telemetry:
     link_silent_s: float = 0.0
     """How long the flight controller has been silent (no position) when the snapshot
     was taken, s; 0 where the vehicle cannot tell (the simulator's link is up or down)."""
+    mode_report_s: float | None = None
+    """When the autopilot's last mode report (HEARTBEAT) arrived, on the same clock as
+    ``time_s``; None where the vehicle cannot tell (the simulator's mode is current)."""
 
 
 @runtime_checkable

@@ -26,9 +26,10 @@ heartbeat for about 3 s) or when no position has arrived for ``link_timeout_s``;
 re-discovers the system by itself when heartbeats come back, and ``link_ok`` recovers.
 A pilot switching modes shows in ``Telemetry.flight_mode`` (PX4 names: OFFBOARD,
 HOLD, POSCTL, ...) — with up to a second of delay, since the mode travels in the 1 Hz
-HEARTBEAT. ``wait_ready`` waits for MAVSDK's "global position ok" and "home position
-ok"; not for its "armable", which needs PX4's pre-arm bit in SYS_STATUS (arming
-itself is the pre-arm check that counts).
+HEARTBEAT; ``Telemetry.mode_report_s`` says when the last heartbeat arrived.
+``wait_ready`` waits for MAVSDK's "global position ok" and "home position ok"; not for
+its "armable", which needs PX4's pre-arm bit in SYS_STATUS (arming itself is the
+pre-arm check that counts).
 
 May import MAVSDK and ``swarm_agent.core``.
 """
@@ -150,6 +151,7 @@ class _State:
     in_air: bool = False
     battery_pct: float = math.nan
     flight_mode: str = "UNKNOWN"
+    mode_report_s: float | None = None
     connected: bool = False
     global_position_ok: bool = False
     home_position_ok: bool = False
@@ -277,6 +279,10 @@ class MavsdkVehicle:
         self._spawn("health", tel.subscribe_health, self._on_health)
         self._spawn("home", tel.subscribe_home, self._on_home)
         self._spawn("connection", system.is_connected_state, self._on_connected)
+        # The heartbeat carries the mode: its timing gives the mode watch its grace.
+        self._spawn(
+            "heartbeat", lambda: self._direct.subscribe_message("HEARTBEAT"), self._on_heartbeat
+        )
         if self.speed_limit_param is not None:
             self._tasks.append(
                 asyncio.create_task(self._speed_limit_writer(), name="vehicle-speed-limit")
@@ -387,6 +393,10 @@ class MavsdkVehicle:
     def _on_flight_mode(self, mode: Any) -> None:
         self._state.flight_mode = str(getattr(mode, "name", mode))
 
+    def _on_heartbeat(self, m: Any) -> None:
+        if int(m.system_id) == self._target_sysid and int(m.component_id) == AUTOPILOT_COMPONENT_ID:
+            self._state.mode_report_s = self._now()
+
     def _on_health(self, h: Any) -> None:
         self._state.global_position_ok = bool(h.is_global_position_ok)
         self._state.home_position_ok = bool(h.is_home_position_ok)
@@ -442,6 +452,7 @@ class MavsdkVehicle:
             flight_mode=s.flight_mode,
             link_ok=self.link_ok(),
             link_silent_s=max(0.0, self._now() - s.position_rx_s),
+            mode_report_s=s.mode_report_s,
         )
 
     async def telemetry(self) -> AsyncIterator[Telemetry]:

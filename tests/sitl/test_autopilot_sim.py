@@ -130,6 +130,33 @@ def test_offboard_accepted_after_a_second_of_10_hz() -> None:
     assert core.mode == "OFFBOARD"
 
 
+def test_a_late_mode_report_shows_the_old_mode_for_the_delay() -> None:
+    """``mode_report_delay_s``: the ack is at once, the heartbeat's mode comes late."""
+    core = AutopilotCore((0.0, 0.0, 0.0), FAST, home_alt_amsl_m=400.0, mode_report_delay_s=1.5)
+    clock = Clock(core)
+    core.handle_command(0.0, MAV_CMD_COMPONENT_ARM_DISARM, [1.0])
+    core.handle_command(0.0, MAV_CMD_NAV_TAKEOFF, [NAN] * 6 + [405.0])
+    clock.until(lambda: core.mode == "HOLD")
+    sp = (10.0, 0.0, -5.0)
+    clock.run(2.0, setpoint=sp)
+    assert core.reported_mode(clock.t) == "HOLD"
+    accepted_s = clock.t
+    assert core.handle_command(clock.t, MAV_CMD_DO_SET_MODE, OFFBOARD)[0] == MAV_RESULT_ACCEPTED
+    assert core.mode == "OFFBOARD"
+    shown: list[tuple[float, str]] = []
+    for _ in range(100):  # 2 s in 20 ms steps, the reports read each step
+        clock.run(0.02, setpoint=sp)
+        shown.append((round(clock.t - accepted_s, 3), core.reported_mode(clock.t)))
+    first_offboard = next(t for t, m in shown if m == "OFFBOARD")
+    assert all(m == "HOLD" for t, m in shown if t < 1.5 - 0.021)
+    assert first_offboard == pytest.approx(1.5, abs=0.021)
+    # Without the delay the report is the mode itself.
+    prompt = AutopilotCore((0.0, 0.0, 0.0))
+    assert prompt.reported_mode(0.0) == prompt.mode
+    with pytest.raises(ValueError, match="mode_report_delay_s"):
+        AutopilotCore((0.0, 0.0, 0.0), mode_report_delay_s=-1.0)
+
+
 def test_offboard_refused_when_disarmed() -> None:
     core = AutopilotCore((0.0, 0.0, 0.0))
     clock = Clock(core)
