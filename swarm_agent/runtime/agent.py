@@ -22,6 +22,7 @@ from typing import Any, TypeVar
 
 from swarm_agent.core import messages as msg
 from swarm_agent.core.distances import braking_distance_m
+from swarm_agent.core.feedforward import feedforward_ne
 from swarm_agent.core.goal_block import GoalBlock, GoalBlockWatch
 from swarm_agent.core.lead import planning_lead_s, predicted_own
 from swarm_agent.core.mission import (
@@ -130,6 +131,8 @@ class Agent:
         self.decision: Decision | None = None
         self.setpoint_ned: Vec3 | None = None
         self.setpoint_speed_mps: float = config.params.max_speed_mps
+        self.setpoint_ff_ne: tuple[float, float] = (0.0, 0.0)
+        """Velocity feed-forward sent with the setpoint (``core.feedforward``)."""
         self._next_setpoint_s: float | None = None
         """When ``_setpoints`` sends next (its clock); the planner's lead time ends there."""
         self._streaming = asyncio.Event()
@@ -393,6 +396,7 @@ class Agent:
         t = self._require_telem()
         self.setpoint_ned = (t.position_ned[0], t.position_ned[1], -self.params.altitude_m)
         self.setpoint_speed_mps = self.params.max_speed_mps
+        self.setpoint_ff_ne = (0.0, 0.0)
         self.streaming = True
         # PX4 accepts offboard only after setpoints have been streaming for a while.
         await asyncio.sleep(self.cfg.offboard_warmup_s)
@@ -665,11 +669,20 @@ class Agent:
         if self.cfg.logging.log_decisions and self.log.sink is not None:
             self.log.debug("decision", **d.to_log_dict())
         if d.arrived:
+            self.setpoint_ff_ne = (0.0, 0.0)  # hover at the last waypoint meanwhile
             # The next tick plans towards the next goal, if there is one.
             self.event(MissionEvent.GOAL_REACHED, f"goal {self.mission.goal_index + 1}")
             return
         self.setpoint_ned = (d.waypoint_ne[0], d.waypoint_ne[1], -self.params.altitude_m)
         self.setpoint_speed_mps = d.speed_mps
+        p = self.params
+        self.setpoint_ff_ne = feedforward_ne(
+            (d.waypoint_ne[0] - own.position_ne[0], d.waypoint_ne[1] - own.position_ne[1]),
+            d.speed_mps,
+            p.max_accel_mps2,
+            p.jerk_mps3,
+            p.planner_period_s,
+        )
 
     def _on_goal_block(self, block: GoalBlock, position_ne: tuple[float, float]) -> None:
         action = self.cfg.safety.goal_blocked_action
@@ -704,7 +717,9 @@ class Agent:
                 if not self.streaming:
                     continue
             if self.setpoint_ned is not None:
-                await self.vehicle.set_position_setpoint(self.setpoint_ned, self.setpoint_speed_mps)
+                await self.vehicle.set_position_setpoint(
+                    self.setpoint_ned, self.setpoint_speed_mps, self.setpoint_ff_ne
+                )
             self._next_setpoint_s = self.now() + period
             await asyncio.sleep(period)
 

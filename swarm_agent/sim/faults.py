@@ -65,7 +65,7 @@ from swarm_agent.config.scenario import (
 from swarm_agent.core.geo import Origin
 from swarm_agent.core.mission import Mission, MissionState
 from swarm_agent.core.neighbour_table import NeighbourTable
-from swarm_agent.core.neighbours import Vec3
+from swarm_agent.core.neighbours import Vec2, Vec3
 from swarm_agent.radios.base import Radio, RadioStats
 from swarm_agent.runtime.config import AgentConfig
 from swarm_agent.sim.metrics import UavOutcome, UavSpec, compute_metrics
@@ -645,12 +645,14 @@ class FaultyVehicle:
     async def takeoff(self, altitude_m: float) -> None:
         await self.inner.takeoff(altitude_m)
 
-    async def set_position_setpoint(self, position_ned: Vec3, speed_mps: float) -> None:
+    async def set_position_setpoint(
+        self, position_ned: Vec3, speed_mps: float, velocity_ne: Vec2 = (0.0, 0.0)
+    ) -> None:
         self._raise_if("setpoints")
         dn, de = self._offset
         if dn or de:
             position_ned = (position_ned[0] - dn, position_ned[1] - de, position_ned[2])
-        await self.inner.set_position_setpoint(position_ned, speed_mps)
+        await self.inner.set_position_setpoint(position_ned, speed_mps, velocity_ne)
 
     async def start_offboard(self) -> None:
         await self.inner.start_offboard()

@@ -6,7 +6,7 @@ from collections.abc import AsyncIterator
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
-from swarm_agent.core.neighbours import Vec3
+from swarm_agent.core.neighbours import Vec2, Vec3
 
 
 class VehicleError(Exception):
@@ -65,8 +65,12 @@ class Vehicle(Protocol):
     async def takeoff(self, altitude_m: float) -> None:
         """Climb to ``altitude_m`` above the origin; returns when there (hovering)."""
 
-    async def set_position_setpoint(self, position_ned: Vec3, speed_mps: float) -> None:
-        """Fly towards ``position_ned`` at no more than ``speed_mps``."""
+    async def set_position_setpoint(
+        self, position_ned: Vec3, speed_mps: float, velocity_ne: Vec2 = (0.0, 0.0)
+    ) -> None:
+        """Fly towards ``position_ned`` at no more than ``speed_mps``; ``velocity_ne`` is a
+        horizontal velocity feed-forward (``core.feedforward``) for an autopilot that
+        flies the position with a P loop (PX4); others may ignore it."""
 
     async def start_offboard(self) -> None:
         """Enter offboard mode; setpoints must already be streaming."""

@@ -14,11 +14,14 @@ than local NED because PX4's local frame is anchored at its EKF origin, not at t
 mission origin; latitude/longitude in 1e-7° are good to about a centimetre.
 
 Speed. In offboard position control PX4 caps the horizontal speed at the parameter
-``MPC_XY_VEL_MAX`` and nothing else (velocity feed-forward would add to, not limit, the
+``MPC_XY_VEL_MAX`` and nothing else (velocity feed-forward adds to, does not limit, the
 position loop's output), so the requested ``speed_mps`` is written to that parameter —
 before offboard starts, and afterwards whenever it changes by more than 5 cm/s, at most
 once a second, by a background task so the setpoint call stays cheap.
 ``speed_limit_param=None`` turns this off (an autopilot with another parameter name).
+The setpoint carries the agent's horizontal velocity feed-forward (``vx``, ``vy``; see
+``core.feedforward``), which PX4 adds to its position loop's output so that the UAV
+holds the set speed; ``velocity_feedforward=False`` sends position only.
 
 Link health. The link is lost when MAVSDK reports the system disconnected (no
 heartbeat for about 3 s) or when no position has arrived for ``link_timeout_s``; then
@@ -47,7 +50,7 @@ from typing import Any
 from urllib.parse import parse_qs, urlsplit
 
 from swarm_agent.core.geo import Origin
-from swarm_agent.core.neighbours import Vec3
+from swarm_agent.core.neighbours import Vec2, Vec3
 from swarm_agent.vehicles.base import Telemetry, VehicleError
 
 log = logging.getLogger(__name__)
@@ -60,6 +63,9 @@ MAV_FRAME_GLOBAL_INT = 5
 AUTOPILOT_COMPONENT_ID = 1
 SETPOINT_TYPE_MASK = 0b1101_1111_1000
 """Ignore velocity (bits 3–5), acceleration (6–8), yaw (10) and yaw rate (11)."""
+SETPOINT_TYPE_MASK_FF = 0b1101_1110_0000
+"""Position with a horizontal velocity feed-forward: ignore vz (bit 5), acceleration,
+yaw and yaw rate."""
 SPEED_PARAM_TOLERANCE_MPS = 0.05
 SPEED_PARAM_MIN_INTERVAL_S = 1.0
 SETPOINT_FRESH_S = 0.5
@@ -173,6 +179,7 @@ class MavsdkVehicle:
         speed_limit_param: str | None = "MPC_XY_VEL_MAX",
         telemetry_rate_hz: float = 10.0,
         max_connect_attempts: int = 3,
+        velocity_feedforward: bool = True,
     ) -> None:
         self.url = url
         self._mavsdk_url = mavsdk_url(url)
@@ -192,6 +199,7 @@ class MavsdkVehicle:
         self.link_timeout_s = link_timeout_s
         self.takeoff_tolerance_m = takeoff_tolerance_m
         self.speed_limit_param = speed_limit_param
+        self.velocity_feedforward = velocity_feedforward
         self.telemetry_period_s = 1.0 / telemetry_rate_hz
         self.max_connect_attempts = max_connect_attempts
         self._state = _State()
@@ -535,7 +543,9 @@ class MavsdkVehicle:
         height = max(0.0, home_d - p[2]) if p is not None else 10.0
         await self._wait_for("land", height / 0.3 + 20.0, lambda: not self._state.in_air)
 
-    async def set_position_setpoint(self, position_ned: Vec3, speed_mps: float) -> None:
+    async def set_position_setpoint(
+        self, position_ned: Vec3, speed_mps: float, velocity_ne: Vec2 = (0.0, 0.0)
+    ) -> None:
         from mavsdk.exceptions import MavsdkError
         from mavsdk.plugins.mavlink_direct import MavlinkMessage
 
@@ -543,7 +553,10 @@ class MavsdkVehicle:
             raise ValueError(f"setpoint must be 3 finite numbers (NED), got {position_ned!r}")
         if not (math.isfinite(speed_mps) and speed_mps > 0):
             raise ValueError(f"setpoint speed must be a finite number > 0 m/s, got {speed_mps}")
+        if len(velocity_ne) != 2 or not all(math.isfinite(c) for c in velocity_ne):
+            raise ValueError(f"feed-forward must be 2 finite numbers (NE), got {velocity_ne!r}")
         self._require_link("setpoint")
+        vn, ve = velocity_ne if self.velocity_feedforward else (0.0, 0.0)
         lat, lon, alt = self.origin.to_geodetic(*position_ned)
         now = self._now()
         fields = {
@@ -551,12 +564,12 @@ class MavsdkVehicle:
             "target_system": self._target_sysid,
             "target_component": AUTOPILOT_COMPONENT_ID,
             "coordinate_frame": MAV_FRAME_GLOBAL_INT,
-            "type_mask": SETPOINT_TYPE_MASK,
+            "type_mask": SETPOINT_TYPE_MASK_FF if self.velocity_feedforward else SETPOINT_TYPE_MASK,
             "lat_int": round(lat * 1e7),
             "lon_int": round(lon * 1e7),
             "alt": alt,
-            "vx": 0.0,
-            "vy": 0.0,
+            "vx": vn,
+            "vy": ve,
             "vz": 0.0,
             "afx": 0.0,
             "afy": 0.0,

@@ -19,7 +19,7 @@ from collections.abc import AsyncIterator, Mapping
 from typing import TYPE_CHECKING, Any
 from urllib.parse import parse_qsl, urlsplit
 
-from swarm_agent.core.neighbours import Vec3
+from swarm_agent.core.neighbours import Vec2, Vec3
 from swarm_agent.core.params import BehaviourParams
 from swarm_agent.sim.models import CommandRejected, Mode
 from swarm_agent.vehicles.base import Telemetry, VehicleError
@@ -126,7 +126,10 @@ class SimVehicle:
                 )
             self._check_running()
 
-    async def set_position_setpoint(self, position_ned: Vec3, speed_mps: float) -> None:
+    async def set_position_setpoint(
+        self, position_ned: Vec3, speed_mps: float, velocity_ne: Vec2 = (0.0, 0.0)
+    ) -> None:
+        # The model flies the position itself (no P loop to feed forward): velocity ignored.
         self._check_link()
         try:
             self._world.vehicles.set_setpoint(self._i, position_ned, speed_mps)
