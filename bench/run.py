@@ -16,6 +16,7 @@ BENCHES = [
     "bench_sim",
     "bench_codec",
     "bench_fuzz",
+    "bench_px4",
 ]
 
 

@@ -153,6 +153,8 @@ def run(args: argparse.Namespace) -> int:
         u: (s or {}).get("interval_p99_ms") for u, s in m.get("setpoint_stats", {}).items()
     }
     summary["agent_cpu_s"] = m.get("agent_cpu_s")
+    if m.get("autopilot_faults"):
+        summary["autopilot_faults"] = m["autopilot_faults"]
     print(json.dumps(summary))
     return 0
 

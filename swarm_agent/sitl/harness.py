@@ -14,8 +14,10 @@ common 10 Hz instants by linear interpolation; ``state`` is the agent's mission 
 from its JSON log, or ``FC_<mode>`` — the autopilot's flight mode — once the agent
 process has died without finishing), ``metrics.json`` (``swarm_agent.sim.metrics``,
 mission times from the agents' logs) plus SITL figures: ``setpoint_stats`` (the
-offboard setpoint stream as the autopilot received it), ``agent_cpu_s`` (per agent
-process, from ``wait4``), exit codes, alarms and the run's events; and the figures.
+offboard setpoint stream as the autopilot received it), ``agent_cpu_s`` and
+``autopilot_cpu_s`` (per process, from ``wait4``; ``*_cpu_pct`` over its life), exit
+codes, alarms, ``autopilot_faults`` (PX4: what the autopilot said of its own failures —
+sensor loss, blind landing — per UAV) and the run's events; and the figures.
 
 Layout of OUT: ``sitl/`` (fleet key, one profile per UAV), ``logs/uavN.jsonl`` (agent
 logs), ``logs/*.out`` (console output of every process), ``truth/uavN.jsonl``
@@ -375,6 +377,8 @@ class TruthTrack:
     setpoint_t: list[float] = field(default_factory=list)
     events: list[tuple[float, str, str]] = field(default_factory=list)
     """(loop time, event, mode) of mode changes and failsafes."""
+    texts: list[tuple[float, str, str]] = field(default_factory=list)
+    """(loop time, severity, text) of the autopilot's STATUSTEXTs (PX4 runs)."""
 
     def feed(self, record: Mapping[str, Any]) -> None:
         kind = record.get("kind")
@@ -397,6 +401,8 @@ class TruthTrack:
             self.setpoint_t.append(float(t))
         elif kind == "event":
             self.events.append((float(t), str(record.get("event")), str(record.get("mode"))))
+        elif kind == "statustext":
+            self.texts.append((float(t), str(record.get("severity")), str(record.get("text"))))
 
     @property
     def latest(self) -> tuple[float, float, float, float, float] | None:
@@ -1028,6 +1034,8 @@ class SitlHarness:
         metrics["autopilot_cpu_s"] = {
             str(s.id): _round(s.autopilot.cpu_s if s.autopilot else None) for s in self.slots
         }
+        metrics["autopilot_cpu_pct"] = {str(s.id): _cpu_pct(s.autopilot) for s in self.slots}
+        metrics["autopilot_faults"] = self._autopilot_faults(rel)
         metrics["exit_codes"] = {
             str(s.id): {
                 "agent": s.agent.returncode if s.agent else None,
@@ -1048,6 +1056,28 @@ class SitlHarness:
         run = SitlRun(self.scenario, self.out_dir, traj, metrics, self.timed_out)
         write_outputs(run, figures=self.options.figures)
         return run
+
+    def _autopilot_faults(
+        self, rel: Callable[[float | None], float | None]
+    ) -> dict[str, list[dict[str, Any]]]:
+        """Per UAV, what its autopilot said of its own failures (PX4: STATUSTEXTs and
+        console warnings; see ``sitl.px4.autopilot_faults``) — so that a PX4 instance
+        that lost its sensors does not pass for an agent's failure."""
+        if self.options.autopilot != "px4":
+            return {}
+        from swarm_agent.sitl.px4 import autopilot_faults
+
+        out: dict[str, list[dict[str, Any]]] = {}
+        for s in self.slots:
+            console = self.out_dir / "logs" / f"autopilot{s.id}.out"
+            try:
+                lines = console.read_text(encoding="utf-8", errors="replace").splitlines()
+            except OSError:
+                lines = []
+            faults = autopilot_faults(s.truth.texts, lines)
+            if faults:
+                out[str(s.id)] = [{**f, "t_s": rel(f["t_s"])} for f in faults]
+        return out
 
 
 def kill_all_of(slots: Iterable[UavSlot]) -> None:

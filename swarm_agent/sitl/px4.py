@@ -49,7 +49,7 @@ import json
 import math
 import os
 import re
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
@@ -80,6 +80,9 @@ SITL_PARAMS: dict[str, float] = {
     "COM_OBL_RC_ACT": 5,
     "COM_DISARM_PRFLT": 60.0,
 }
+#: Tuning for SIH's airframe: its drag needs a stronger horizontal velocity integrator
+#: (PX4's default 0.4) to hold the set speed in offboard (docs/decisions.md).
+SIH_PARAMS: dict[str, float] = {"MPC_XY_VEL_I_ACC": 2.0}
 
 
 def find_px4_build(explicit: Path | None = None) -> Path | None:
@@ -154,6 +157,42 @@ def sih_home_env(build: Path, lat_deg: float, lon_deg: float, alt_amsl_m: float)
 STALE_POSITION_S = 1.0
 
 
+#: STATUSTEXT severities that always mean trouble in the autopilot itself.
+FAULT_SEVERITIES = frozenset({"EMERGENCY", "ALERT"})
+#: What PX4 says (STATUSTEXT or console) when the autopilot itself fails: a sensor or
+#: the estimator lost, a blind landing or descent, flight termination.
+FAULT_PATTERN = re.compile(
+    r"(accel|gyro|baro|mag|gps|imu|sensor|ekf|estimat|navigation|position)\S*\b.*"
+    r"\b(fail|failed|failure|lost|timeout|invalid)\b"
+    r"|\bblind (land|descent)|termination|\bcrash",
+    re.IGNORECASE,
+)
+#: PX4 console lines worth reading: its warnings and errors (``PX4_WARN``/``PX4_ERR``).
+CONSOLE_LEVELS = ("WARN", "ERROR", "PANIC")
+
+
+def autopilot_faults(
+    texts: Sequence[tuple[float, str, str]], console: Iterable[str] = ()
+) -> list[dict[str, Any]]:
+    """The autopilot's own failures, from its STATUSTEXTs ``(t, severity, text)`` and
+    its console output: ``{"t_s", "severity", "text"}`` (``t_s`` None for console
+    lines). Pre-arm complaints ("Preflight Fail: ...") are not faults."""
+    out: list[dict[str, Any]] = []
+    for t, severity, text in texts:
+        text = text.strip()
+        if text.lower().startswith("preflight"):
+            continue
+        if severity in FAULT_SEVERITIES or FAULT_PATTERN.search(text):
+            out.append({"t_s": t, "severity": severity, "text": text})
+    for line in console:
+        level, _, rest = line.strip().partition(" ")
+        rest = rest.strip()
+        if level in CONSOLE_LEVELS and FAULT_PATTERN.search(rest):
+            if not rest.lower().startswith("preflight") and "preflight fail" not in rest.lower():
+                out.append({"t_s": None, "severity": f"console {level}", "text": rest})
+    return out
+
+
 @dataclass(frozen=True)
 class Px4Instance:
     """One ``bin/px4`` SIH instance: command line, environment, ports."""
@@ -207,7 +246,7 @@ class Px4Instance:
             HEADLESS="1",
         )
         env.update(sih_home_env(self.build, *self.home))
-        for name, value in {**SITL_PARAMS, **self.params}.items():
+        for name, value in {**SITL_PARAMS, **SIH_PARAMS, **self.params}.items():
             env[f"PX4_PARAM_{name}"] = f"{value:g}"
         return env
 
@@ -279,7 +318,21 @@ class MavlinkObserver:
                 latest[name] = item
                 heard[name] = loop.time()
 
+        async def texts() -> None:
+            # PX4's own account of trouble (sensor loss, failsafes), for autopilot_faults.
+            async for st in tel.subscribe_status_text():
+                record = {
+                    "t_s": round(loop.time(), 4),
+                    "sysid": sysid,
+                    "kind": "statustext",
+                    "severity": str(getattr(st.type, "name", st.type)),
+                    "text": str(st.text),
+                }
+                fh.write(json.dumps(record) + "\n")
+                fh.flush()
+
         async with asyncio.TaskGroup() as tg:
+            tg.create_task(texts(), name=f"obs{sysid}-statustext")
             for name, stream in (
                 ("position", tel.subscribe_position),
                 ("velocity", tel.subscribe_velocity_ned),

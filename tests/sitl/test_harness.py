@@ -296,8 +296,9 @@ async def ca2_run(
 
 
 def _flying_rows(out: Path) -> dict[int, np.ndarray]:
-    """(north, east) rows of every UAV while FLYING, from trajectory.csv."""
-    rows: dict[int, list[tuple[float, float]]] = {}
+    """(t, north, east, vn, ve) rows of every UAV while FLYING, from trajectory.csv."""
+    rows: dict[int, list[tuple[float, ...]]] = {}
+    keys = ("t_s", "north_m", "east_m", "vn_mps", "ve_mps")
     with (out / "trajectory.csv").open() as fh:
         header = fh.readline().strip().split(",")
         col = {name: i for i, name in enumerate(header)}
@@ -305,9 +306,41 @@ def _flying_rows(out: Path) -> dict[int, np.ndarray]:
             f = line.strip().split(",")
             if f[col["state"]] == "FLYING":
                 rows.setdefault(int(f[col["uav"]]), []).append(
-                    (float(f[col["north_m"]]), float(f[col["east_m"]]))
+                    tuple(float(f[col[k]]) for k in keys)
                 )
     return {u: np.asarray(v) for u, v in rows.items()}
+
+
+def encounter_turns(
+    rows: dict[int, np.ndarray], course_deg: dict[int, float], zone_m: float
+) -> dict[int, tuple[float, float, float]]:
+    """How each UAV turned while approaching the other: from the instant they came
+    within ``zone_m`` (safety + reaction distance) to their closest approach, the mean
+    heading change from its course (degrees, + = right), the same before the encounter
+    (the heading's own wander, the autopilot estimate's noise) and the sideways
+    displacement over the approach (metres, + = right)."""
+    t = {u: r[:, 0] for u, r in rows.items()}
+    common = np.intersect1d(t[1], t[2])
+    at = {u: rows[u][np.isin(t[u], common)] for u in (1, 2)}
+    d = np.hypot(*(at[1][:, 1:3] - at[2][:, 1:3]).T)
+    inside = np.flatnonzero(d < zone_m)
+    assert inside.size, "the UAVs never came within the reaction zone"
+    i0 = inside[0]
+    ic = i0 + int(np.argmin(d[i0:]))
+    out = {}
+    for u in (1, 2):
+        r = at[u]
+        c = math.radians(course_deg[u])
+        right = np.array([-math.sin(c), math.cos(c)])
+        heading = np.degrees(np.arctan2(r[:, 4], r[:, 3]))
+        change = (heading - course_deg[u] + 180.0) % 360.0 - 180.0
+        moving = np.hypot(r[:, 3], r[:, 4]) > 0.5
+        before = change[:i0][moving[:i0]]
+        wander = float(np.abs(before).mean()) if before.size else 0.0
+        approach = change[i0 : ic + 1][moving[i0 : ic + 1]]
+        mean = float(approach.mean()) if approach.size else 0.0
+        out[u] = (mean, wander, float((r[ic, 1:3] - r[i0, 1:3]) @ right))
+    return out
 
 
 @pytest.mark.sitl
@@ -320,10 +353,14 @@ async def test_ca2_both_reach_the_goal_safely_turning_right(ca2_run: dict[str, A
     assert m["min_distance_m"] >= 5.0
     for u in m["uavs"]:
         assert u["reached_goal"] and u["mission_time_s"] > 20.0  # ideal: 20.86 s
-    # Both turn right: UAV 1 flies north (right = east), UAV 2 south (right = west).
-    rows = _flying_rows(out)
-    assert rows[1][:, 1].max() > 1.0 and rows[1][:, 1].min() > -1.0
-    assert rows[2][:, 1].min() < -1.0 and rows[2][:, 1].max() < 1.0
+    # Both turn right as they meet: UAV 1 flies north, UAV 2 south. Judged on the
+    # heading change during the approach (PX4's position estimate may wander a metre or
+    # two sideways over the flight, before any avoidance), against its wander before.
+    turns = encounter_turns(_flying_rows(out), {1: 0.0, 2: 180.0}, zone_m=15.0)
+    print(f"\nturns (mean change deg, wander before deg, sideways m): {turns}")
+    for uav, (mean, wander, sideways) in turns.items():
+        assert mean > max(15.0, 3.0 * wander), (uav, turns)
+        assert sideways > 0.5, (uav, turns)
     for name in ("trajectories.png", "speed.png", "distance.png"):
         assert (out / name).stat().st_size > 0
     header = (out / "trajectory.csv").open().readline().strip().split(",")

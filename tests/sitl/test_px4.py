@@ -17,11 +17,19 @@ import pytest
 from swarm_agent.cli import main
 from swarm_agent.config.scenario import load_scenario
 from swarm_agent.core.geo import Origin
-from swarm_agent.sitl.harness import Child, SitlError, SitlHarness, SitlOptions, pick_ports
+from swarm_agent.sitl.harness import (
+    Child,
+    SitlError,
+    SitlHarness,
+    SitlOptions,
+    TruthTrack,
+    pick_ports,
+)
 from swarm_agent.sitl.px4 import (
     PX4_BUILD_ENV,
     MavlinkObserver,
     Px4Instance,
+    autopilot_faults,
     find_px4_build,
     px4_unavailable_reason,
     sih_home_env,
@@ -195,3 +203,35 @@ async def test_observer_records_an_autopilot_heard_over_mavlink(tmp_path: Path) 
         with contextlib.suppress(asyncio.CancelledError):
             await task
         await ap.stop(3.0)
+
+
+def test_autopilot_faults_are_px4s_own_failures_not_its_chatter() -> None:
+    """What a PX4 instance that lost its simulated sensors says (STATUSTEXT, console),
+    and what every healthy run says too (pre-arm checks, speed clamps)."""
+    track = TruthTrack()
+    for t, severity, text in [
+        (1.0, "CRITICAL", "Preflight Fail: heading estimate not stable"),
+        (2.0, "INFO", "Armed by external command"),
+        (3.0, "CRITICAL", "Cruise speed has been constrained by max speed"),
+        (20.0, "EMERGENCY", "Accel #0 fail: TIMEOUT!"),
+        (20.5, "CRITICAL", "Baro #0 failed: TIMEOUT!"),
+        (21.0, "CRITICAL", "Failsafe activated: switching to Land"),
+        (22.0, "WARNING", "Local position estimate invalid"),
+    ]:
+        track.feed({"t_s": t, "kind": "statustext", "severity": severity, "text": text})
+    console = [
+        "INFO  [commander] Takeoff detected",
+        "ERROR [param] Parameter UXRCE_DDS_DOM_ID not found.",
+        "WARN  [health_and_arming_checks] Preflight Fail: ekf2 missing data",
+        "WARN  [commander] Failsafe: blind land",
+    ]
+    faults = autopilot_faults(track.texts, console)
+    assert [f["text"] for f in faults] == [
+        "Accel #0 fail: TIMEOUT!",
+        "Baro #0 failed: TIMEOUT!",
+        "Local position estimate invalid",
+        "[commander] Failsafe: blind land",
+    ]
+    assert faults[0]["t_s"] == 20.0 and faults[0]["severity"] == "EMERGENCY"
+    assert faults[-1]["t_s"] is None and faults[-1]["severity"] == "console WARN"
+    assert autopilot_faults(track.texts[:3], console[:3]) == []
