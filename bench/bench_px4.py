@@ -88,31 +88,32 @@ def speed(n: int, params: list[str], max_speed: float = 2.0) -> None:
 def scenario_runs(name: str, n: int, params: list[str]) -> None:
     scenario = ROOT / "scenarios" / f"{name}.toml"
     rows = []
-    with tempfile.TemporaryDirectory(prefix=f"bench-px4-{name}-") as tmp:
-        for k in range(n):
-            m = sitl(scenario, Path(tmp) / f"run{k}", params)
-            if "error" in m:
-                print(f"run {k + 1}: failed: {m['error']}", flush=True)
-                rows.append({"ok": False})
-                continue
-            times = [u["mission_time_s"] for u in m["uavs"]]
-            ok = bool(m["all_reached"]) and m["safety_violations"] == 0 and not m["alarms"]
-            row = {
-                "ok": ok,
-                "times": times,
-                "min_d": m["min_distance_m"],
-                "agent_cpu": list((m.get("agent_cpu_pct") or {}).values()),
-                "px4_cpu": list((m.get("autopilot_cpu_pct") or {}).values()),
-            }
-            rows.append(row)
-            print(
-                f"run {k + 1}: {'ok' if ok else 'FAILED'} mission times {times} s, "
-                f"closest {m['min_distance_m']:.2f} m, pairs under safety "
-                f"{m['safety_violations']}, alarms {m['alarms'] or '{}'}, autopilot faults "
-                f"{m.get('autopilot_faults') or '{}'}, CPU % agents {row['agent_cpu']} "
-                f"PX4 {row['px4_cpu']}",
-                flush=True,
-            )
+    tmp = tempfile.mkdtemp(prefix=f"bench-px4-{name}-")  # kept: the runs' logs
+    print(f"outputs in {tmp}", flush=True)
+    for k in range(n):
+        m = sitl(scenario, Path(tmp) / f"run{k}", params)
+        if "error" in m:
+            print(f"run {k + 1}: failed: {m['error']}", flush=True)
+            rows.append({"ok": False})
+            continue
+        times = [u["mission_time_s"] for u in m["uavs"]]
+        ok = bool(m["all_reached"]) and m["safety_violations"] == 0 and not m["alarms"]
+        row = {
+            "ok": ok,
+            "times": times,
+            "min_d": m["min_distance_m"],
+            "agent_cpu": list((m.get("agent_cpu_pct") or {}).values()),
+            "px4_cpu": list((m.get("autopilot_cpu_pct") or {}).values()),
+        }
+        rows.append(row)
+        print(
+            f"run {k + 1}: {'ok' if ok else 'FAILED'} mission times {times} s, "
+            f"closest {m['min_distance_m']:.2f} m, pairs under safety "
+            f"{m['safety_violations']}, alarms {m['alarms'] or '{}'}, autopilot faults "
+            f"{m.get('autopilot_faults') or '{}'}, CPU % agents {row['agent_cpu']} "
+            f"PX4 {row['px4_cpu']}",
+            flush=True,
+        )
     good = [r for r in rows if r.get("times")]
     print(f"{name}: {sum(r['ok'] for r in rows)}/{n} runs with every UAV at its goal, no pair")
     print("  under the safety distance and no alarm")

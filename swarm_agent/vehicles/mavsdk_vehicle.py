@@ -30,9 +30,9 @@ re-discovers the system by itself when heartbeats come back, and ``link_ok`` rec
 A pilot switching modes shows in ``Telemetry.flight_mode`` (PX4 names: OFFBOARD,
 HOLD, POSCTL, ...) — with up to a second of delay, since the mode travels in the 1 Hz
 HEARTBEAT; ``Telemetry.mode_report_s`` says when the last heartbeat arrived.
-``wait_ready`` waits for MAVSDK's "global position ok" and "home position ok"; not for
-its "armable", which needs PX4's pre-arm bit in SYS_STATUS (arming itself is the
-pre-arm check that counts).
+``wait_ready`` waits for MAVSDK's "global position ok" and "home position ok" and for the
+home position itself; not for its "armable", which needs PX4's pre-arm bit in SYS_STATUS
+(arming itself is the pre-arm check that counts).
 
 May import MAVSDK and ``swarm_agent.core``.
 """
@@ -485,12 +485,20 @@ class MavsdkVehicle:
             raise VehicleError("wait_ready: not connected (call connect() first)")
         s = self._state
         deadline = self._now() + timeout_s
-        while not (s.global_position_ok and s.home_position_ok and s.position_ned is not None):
+        # The health flags can say "home ok" before the HOME_POSITION itself has come
+        # (an autopilot up for a while when the agent connects): take-off needs it.
+        while not (
+            s.global_position_ok
+            and s.home_position_ok
+            and s.position_ned is not None
+            and s.home_ned is not None
+        ):
             if self._now() > deadline:
                 raise VehicleError(
                     f"wait_ready: not ready within {timeout_s:g} s (global position ok: "
                     f"{s.global_position_ok}, home ok: {s.home_position_ok}, "
-                    f"position received: {s.position_ned is not None})"
+                    f"position received: {s.position_ned is not None}, "
+                    f"home received: {s.home_ned is not None})"
                 )
             await asyncio.sleep(0.05)
 
