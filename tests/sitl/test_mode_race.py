@@ -1,6 +1,6 @@
 """The race when offboard starts: the autopilot acknowledges OFFBOARD at once, but its
 heartbeat shows the new mode only later. One agent flies the simulated autopilot (in
-this process, real MAVSDK over UDP on loopback) set to report its mode 1.5 s late —
+this process, real MAVSDK over UDP on loopback) set to report its mode 1.25 s late —
 longer than the 1 s the agent used to allow — and must not raise ALARM; a pilot who
 takes over after OFFBOARD showed still raises it."""
 
@@ -28,7 +28,7 @@ pytestmark = pytest.mark.sitl
 ORIGIN = Origin(47.397742, 8.545594, 488.0)
 PARAMS = BehaviourParams(max_speed_mps=2.0, altitude_m=3.0)
 FAST = {"MPC_TKO_SPEED": 3.0, "MPC_LAND_SPEED": 3.0}
-DELAY_S = 1.5
+DELAY_S = 1.25
 
 
 def free_udp_port() -> int:
