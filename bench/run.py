@@ -15,6 +15,7 @@ BENCHES = [
     "bench_world",
     "bench_sim",
     "bench_fuzz",
+    "bench_px4",
 ]
 
 

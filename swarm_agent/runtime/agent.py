@@ -22,6 +22,7 @@ from typing import Any, TypeVar
 
 from swarm_agent.core import messages as msg
 from swarm_agent.core.distances import braking_distance_m
+from swarm_agent.core.feedforward import feedforward_ne
 from swarm_agent.core.goal_block import GoalBlock, GoalBlockWatch
 from swarm_agent.core.lead import planning_lead_s, predicted_own
 from swarm_agent.core.mission import (
@@ -31,6 +32,7 @@ from swarm_agent.core.mission import (
     MissionState,
     alarm_cause,
 )
+from swarm_agent.core.mode_watch import ModeWatch
 from swarm_agent.core.neighbour_table import NeighbourTable, neighbour_state_from_flocam
 from swarm_agent.core.neighbours import Vec3
 from swarm_agent.core.planner import Decision
@@ -129,6 +131,8 @@ class Agent:
         self.decision: Decision | None = None
         self.setpoint_ned: Vec3 | None = None
         self.setpoint_speed_mps: float = config.params.max_speed_mps
+        self.setpoint_ff_ne: tuple[float, float] = (0.0, 0.0)
+        """Velocity feed-forward sent with the setpoint (``core.feedforward``)."""
         self._next_setpoint_s: float | None = None
         """When ``_setpoints`` sends next (its clock); the planner's lead time ends there."""
         self._streaming = asyncio.Event()
@@ -151,7 +155,7 @@ class Agent:
         )
         self._tg_tasks: list[asyncio.Task[None]] = []
         self._offboard_on = False
-        self._mode_grace_s = 0.0
+        self.mode_watch = ModeWatch("OFFBOARD")
         self._last_ts: float | None = None
         self.goal_watch = GoalBlockWatch(
             config.safety.goal_blocked_s,
@@ -382,6 +386,7 @@ class Agent:
             state = await self._wait_state(lambda s: s is not S.FLYING)
             self.streaming = False
             self._offboard_on = False
+            self.mode_watch.stop()
             if state is S.AT_START:  # STOP: hold here until START again
                 await self._step(self.vehicle.hold(), cfg.safety.command_timeout_s)
                 continue
@@ -391,20 +396,26 @@ class Agent:
         t = self._require_telem()
         self.setpoint_ned = (t.position_ned[0], t.position_ned[1], -self.params.altitude_m)
         self.setpoint_speed_mps = self.params.max_speed_mps
+        self.setpoint_ff_ne = (0.0, 0.0)
         self.streaming = True
         # PX4 accepts offboard only after setpoints have been streaming for a while.
         await asyncio.sleep(self.cfg.offboard_warmup_s)
         await self._step(self.vehicle.start_offboard(), self.cfg.safety.command_timeout_s)
         self.mission.restart_clock(self.now())
         self._offboard_on = True
-        # Telemetry may lag the mode switch by a report or two.
-        self._mode_grace_s = self.now() + 1.0
-        self.log.info("offboard", setpoint=list(self.setpoint_ned))
+        # Acknowledged; the mode shows with the next heartbeats (core/mode_watch.py).
+        self.mode_watch.start(self.now())
+        self.log.info(
+            "offboard",
+            setpoint=list(self.setpoint_ned),
+            mode_grace_s=round(self.mode_watch.grace_s, 3),
+        )
 
     async def _land_and_finish(self) -> None:
         S = MissionState
         self.streaming = False
         self._offboard_on = False
+        self.mode_watch.stop()
         airborne = self.telem is not None and self.telem.in_air
         if self.mission.state is S.ALARM:
             action = "land"
@@ -478,6 +489,7 @@ class Agent:
         last_log = -math.inf
         async for t in self.vehicle.telemetry():
             self.telem = t
+            self.mode_watch.report(t.flight_mode, t.mode_report_s)
             now = self.now()
             if now - last_log >= period and self.log.sink is not None:
                 last_log = now
@@ -657,11 +669,20 @@ class Agent:
         if self.cfg.logging.log_decisions and self.log.sink is not None:
             self.log.debug("decision", **d.to_log_dict())
         if d.arrived:
+            self.setpoint_ff_ne = (0.0, 0.0)  # hover at the last waypoint meanwhile
             # The next tick plans towards the next goal, if there is one.
             self.event(MissionEvent.GOAL_REACHED, f"goal {self.mission.goal_index + 1}")
             return
         self.setpoint_ned = (d.waypoint_ne[0], d.waypoint_ne[1], -self.params.altitude_m)
         self.setpoint_speed_mps = d.speed_mps
+        p = self.params
+        self.setpoint_ff_ne = feedforward_ne(
+            (d.waypoint_ne[0] - own.position_ne[0], d.waypoint_ne[1] - own.position_ne[1]),
+            d.speed_mps,
+            p.max_accel_mps2,
+            p.jerk_mps3,
+            p.planner_period_s,
+        )
 
     def _on_goal_block(self, block: GoalBlock, position_ne: tuple[float, float]) -> None:
         action = self.cfg.safety.goal_blocked_action
@@ -696,7 +717,9 @@ class Agent:
                 if not self.streaming:
                     continue
             if self.setpoint_ned is not None:
-                await self.vehicle.set_position_setpoint(self.setpoint_ned, self.setpoint_speed_mps)
+                await self.vehicle.set_position_setpoint(
+                    self.setpoint_ned, self.setpoint_speed_mps, self.setpoint_ff_ne
+                )
             self._next_setpoint_s = self.now() + period
             await asyncio.sleep(period)
 
@@ -777,5 +800,5 @@ class Agent:
                     self.alarm(f"geofence: {r:.1f} m from origin > {lim.geofence_radius_m} m")
                 elif not (lim.min_altitude_m <= alt <= lim.max_altitude_m):
                     self.alarm(f"geofence: altitude {alt:.1f} m outside band")
-                elif self._offboard_on and t.flight_mode != "OFFBOARD" and now > self._mode_grace_s:
-                    self.alarm(f"flight mode changed to {t.flight_mode} (pilot took over?)")
+                elif self._offboard_on and (mode := self.mode_watch.check(now)) is not None:
+                    self.alarm(mode)
