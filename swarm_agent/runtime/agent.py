@@ -18,9 +18,17 @@ import random
 import time
 from collections.abc import Awaitable, Callable, Coroutine
 from dataclasses import dataclass, field, replace
+from functools import partial
 from typing import Any, TypeVar
 
 from swarm_agent.core import messages as msg
+from swarm_agent.core.agent_rules import (
+    ClockCheck,
+    alarm_action,
+    command_event,
+    reported_kinematics,
+    vehicle_check,
+)
 from swarm_agent.core.distances import braking_distance_m
 from swarm_agent.core.feedforward import feedforward_ne
 from swarm_agent.core.goal_block import GoalBlock, GoalBlockWatch
@@ -48,10 +56,6 @@ from swarm_agent.vehicles.base import Telemetry, Vehicle, VehicleError
 T = TypeVar("T")
 
 
-#: The supervisor's clock check: this many stale/future rejections within the window,
-#: with no FLOCAM accepted, mean this UAV cannot be heard (or hear) — ALARM.
-CLOCK_CHECK_WINDOW_S = 5.0
-CLOCK_CHECK_MIN_REJECTED = 3
 #: How often the supervisor looks at the clock check, s (the other checks: every tick).
 CLOCK_CHECK_PERIOD_S = 1.0
 #: The supervisor's tick, s.
@@ -65,9 +69,6 @@ SILENT_HOLD_PERIODS = 10.0
 #: How fast a silent neighbour's uncertainty grows, as a share of this UAV's max speed
 #: per second of silence beyond one comm period (``NeighbourTable.estimates``).
 SILENT_GROWTH_SHARE = 0.5
-#: How fast the reported position accuracy of a UAV in ALARM that lost its flight
-#: controller grows while it may still be hovering (GPS drift under a holding autopilot).
-ALARM_DRIFT_MPS = 0.1
 #: Whether a neighbour reporting a worse GPS accuracy than this UAV's nominal one (a UAV
 #: in ALARM reports how far it may have drifted) is widened by the difference.
 WIDEN_BY_ACCURACY = True
@@ -418,9 +419,7 @@ class Agent:
         self.mode_watch.stop()
         airborne = self.telem is not None and self.telem.in_air
         if self.mission.state is S.ALARM:
-            action = "land"
-            if "link" in (self.mission.alarm_reason or ""):
-                action = self.cfg.safety.lost_link_action
+            action = alarm_action(self.mission.alarm_reason, self.cfg.safety)
             if airborne:
                 try:
                     if action == "hold":
@@ -534,16 +533,9 @@ class Agent:
             self._goal_geodetic = (goal, geo)
         glat, glon, _ = self._goal_geodetic[1]
         self._last_ts = msg.next_timestamp(self._last_ts, self.wall())
-        velocity, accel, hacc = t.velocity_ned, t.accel_ned, t.gps_hacc_m
-        age = self.now() - t.time_s
-        if age > self.cfg.safety.telemetry_stale_s or not t.link_ok:
-            # Last known position only: do not let others dead-reckon an old velocity,
-            # and widen the reported accuracy by how far it may have gone since.
-            velocity, accel = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
-            # Growing while it may drift, up to twice the accuracy: a holding autopilot
-            # flies on its GPS estimate, whose error wanders within about 2σ.
-            drift = min(ALARM_DRIFT_MPS * max(0.0, age), 2.0 * t.gps_hacc_m)
-            hacc = t.gps_hacc_m + self._drift_bound_m + drift
+        k = reported_kinematics(
+            t, self.now(), self.cfg.safety.telemetry_stale_s, self._drift_bound_m
+        )
         return msg.Flocam(
             sender_id=self.cfg.uav_id,
             message_id=self._next_id("flocam"),
@@ -551,12 +543,12 @@ class Agent:
             lat_deg=t.latitude_deg,
             lon_deg=t.longitude_deg,
             alt_amsl_m=t.altitude_amsl_m,
-            velocity_ned=velocity,
-            accel_ned=accel,
+            velocity_ned=k.velocity_ned,
+            accel_ned=k.accel_ned,
             goal_lat_deg=glat,
             goal_lon_deg=glon,
             flock=self.cfg.flock,
-            gps_hacc_m=hacc,
+            gps_hacc_m=k.gps_hacc_m,
             mission_state=int(self.mission.state),
             alarm_cause=(
                 int(alarm_cause(self.mission.alarm_reason))
@@ -595,14 +587,10 @@ class Agent:
                 self.count("flocam")
         elif isinstance(m, msg.Service):
             self.relay.offer(frame, m)  # accepted, so authentic and new: pass it on once
-            if m.target_id not in (0, self.cfg.uav_id):
+            ev = command_event(m, self.cfg.uav_id)
+            if ev is None:
                 return
             self.count("service")
-            ev = {
-                msg.Command.START: MissionEvent.START,
-                msg.Command.STOP: MissionEvent.STOP,
-                msg.Command.LAND: MissionEvent.LAND,
-            }[m.command]
             self.log.info("command", command=m.command.name, sender=m.sender_id)
             self.event(ev, f"{m.command.name} from {m.sender_id}")
 
@@ -729,27 +717,9 @@ class Agent:
         now = self.now()
         await asyncio.sleep(start + math.ceil((now - start) / period) * period - now)
 
-    def _clock_suspect(self, window: list[tuple[float, int, int]]) -> str | None:
-        """Authenticated frames from other UAVs keep failing the freshness window and
-        none pass: a wall clock is wrong (this UAV's or theirs), and they cannot hear
-        each other. Old or early base-station commands alone do not count."""
-        now = self.now()
-        window.append((now, self.peer_clock_rejected, self.counters.get("flocam", 0)))
-        while window and now - window[0][0] > CLOCK_CHECK_WINDOW_S:
-            window.pop(0)
-        rejected = window[-1][1] - window[0][1]
-        accepted = window[-1][2] - window[0][2]
-        if rejected >= CLOCK_CHECK_MIN_REJECTED and accepted == 0:
-            return (
-                f"clock: {rejected} authenticated UAV frames rejected as stale/future and none "
-                f"accepted in {CLOCK_CHECK_WINDOW_S:.0f} s (this UAV's or the senders' wall clock "
-                "is wrong: they cannot hear each other)"
-            )
-        return None
-
     async def _supervisor(self) -> None:
         S, lim = MissionState, self.cfg.safety
-        clock_window: list[tuple[float, int, int]] = []
+        clock_check = ClockCheck()
         next_clock_check = -math.inf
         gap_s = 0.0  # the longest silence of the flight controller in the current gap
         while True:
@@ -768,7 +738,9 @@ class Agent:
                 # A wrong clock is a standing condition judged over seconds: once a
                 # second is soon enough, and the window stays a few samples long.
                 next_clock_check = now + CLOCK_CHECK_PERIOD_S
-                clock = self._clock_suspect(clock_window)
+                clock = clock_check.check(
+                    now, self.peer_clock_rejected, self.counters.get("flocam", 0)
+                )
                 if clock is not None:
                     self.alarm(clock)
                     continue
@@ -782,23 +754,12 @@ class Agent:
                 self.count("link_gaps")
                 self.log.warning("vehicle_link_gap", gap_s=round(gap_s, 3), resumed=True)
                 gap_s = 0.0
-            if not t.link_ok:
-                self.alarm("vehicle link lost")
-            elif t.link_silent_s > lim.link_grace_s:
-                self.alarm(
-                    f"vehicle link lost (no position for {t.link_silent_s:.2f} s > "
-                    f"link_grace_s {lim.link_grace_s:g} s)"
-                )
-            elif now - t.time_s > lim.telemetry_stale_s:
-                self.alarm(f"telemetry stale ({now - t.time_s:.2f} s)")
-            elif state in (S.FLYING, S.AT_START) and t.battery_pct < lim.battery_floor_pct:
-                self.alarm(f"battery {t.battery_pct:.0f}% below floor {lim.battery_floor_pct:.0f}%")
-            elif state is S.FLYING:
-                r = math.hypot(t.position_ned[0], t.position_ned[1])
-                alt = -t.position_ned[2]
-                if r > lim.geofence_radius_m:
-                    self.alarm(f"geofence: {r:.1f} m from origin > {lim.geofence_radius_m} m")
-                elif not (lim.min_altitude_m <= alt <= lim.max_altitude_m):
-                    self.alarm(f"geofence: altitude {alt:.1f} m outside band")
-                elif self._offboard_on and (mode := self.mode_watch.check(now)) is not None:
-                    self.alarm(mode)
+            reason = vehicle_check(
+                state,
+                t,
+                now,
+                lim,
+                partial(self.mode_watch.check, now) if self._offboard_on else None,
+            )
+            if reason is not None:
+                self.alarm(reason)

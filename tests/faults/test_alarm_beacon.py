@@ -48,10 +48,11 @@ def test_the_beacon_accuracy_grows_while_the_flight_controller_is_silent() -> No
     import asyncio
 
     from swarm_agent.core import messages as msg
+    from swarm_agent.core.agent_rules import ALARM_DRIFT_MPS
     from swarm_agent.core.geo import Origin
     from swarm_agent.core.params import BehaviourParams
     from swarm_agent.radios.mem import MemoryMedium, MemoryRadio
-    from swarm_agent.runtime.agent import ALARM_DRIFT_MPS, Agent
+    from swarm_agent.runtime.agent import Agent
     from swarm_agent.runtime.config import AgentConfig
     from swarm_agent.vehicles.base import Telemetry
     from swarm_agent.vehicles.factory import open_vehicle
