@@ -1,16 +1,6 @@
 """Figures of one run in the dissertation's style (chapter 5, e.g. figures 5.2, 5.15, 5.20).
 
-- ``trajectories.png``: top view, east on x, north on y, equal aspect; one track per
-  UAV with a circle at its start and a cross at its goal(s).
-- ``speed.png``: horizontal speed over time per UAV.
-- ``distance.png``: distance to the closest UAV over time per UAV, with horizontal
-  lines at the safety distance, the reaction border (safety + reaction) and, when
-  the scenario has flocks, the minimum, desired and maximum flock distances.
-
-Only mission samples are drawn (see ``swarm_agent.analysis.metrics.mission_mask``).
-Matplotlib is used through its object API with the Agg canvas (no pyplot, no
-display, no global state), so rendering is safe in worker processes.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

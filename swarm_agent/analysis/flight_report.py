@@ -1,31 +1,7 @@
 """Flight report: ``trajectory.csv``, ``metrics.json`` and the figures of a real (or
 simulated) flight, rebuilt from the agents' JSON-lines logs.
 
-Input: a folder holding ``*.jsonl`` agent logs at any depth — ``swarm-agent fleet
-collect``'s ``OUT/<host>/uav<ID>.jsonl`` (with ``OUT/fleet.json``), ``swarm-agent sim
---logs``'s ``DIR/logs/`` or ``swarm-agent run``'s log directory. The outputs are those
-of ``swarm-agent sim`` (SPEC §10), computed by the same code
-(``swarm_agent.analysis.metrics.compute_metrics``, ``swarm_agent.analysis.figures.render_run``).
-
-- **Time base.** Each agent logs ``t`` (its monotonic loop clock) and ``ts`` (its wall
-  clock). A session's samples are placed at ``t + median(ts − t)``: the wall clock,
-  immune to steps of it during the flight. A host's clock offset recorded in
-  ``fleet.json`` (``hosts[].clock_offset_s``, host − base station) is subtracted, so
-  different hosts line up. ``t_s`` counts from the first record of any UAV (rounded
-  down to the sample period).
-- **Trajectory.** The ``telemetry`` records (``ned``, ``vel``; GPS-based, usually
-  5 Hz) are linearly interpolated onto common instants (10 Hz); instants outside a
-  UAV's telemetry, or inside a gap longer than ``max_gap_s``, get NaN. The state at
-  an instant is the mission state after the last ``state`` record before it (empty
-  outside the UAV's log).
-- **Outcomes.** As the simulator: a UAV reached its goal when its ``state`` records
-  show every goal of its ``agent_start`` record reached (``goal_index``); its mission
-  time is ``agent_stop``'s ``mission_time_s`` (else that of the ``AT_GOAL``
-  transition). ``final_states`` lists ``agent_stop``'s ``final_state`` (null for a
-  log without one: the agent was killed or is still running).
-- **Sessions.** A log file is appended to by every run of its agent; only the last
-  session (from the last ``agent_start``) is used, with a warning.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

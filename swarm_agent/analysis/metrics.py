@@ -1,44 +1,6 @@
 """Run metrics: ``metrics.json`` of SPEC §10 from a recorded trajectory.
 
-Definitions (SPEC §9, §10; all distances are 3-D Euclidean between true positions):
-
-- **Mission samples.** A UAV's sample counts only while it is in the mission: by
-  default while its state is one of ``MISSION_STATES`` (``FLYING``, ``AT_GOAL``) and
-  its position is finite — take-off, hovering at the start (``PREPARING``,
-  ``AT_START``), ``LANDING``, ``DONE`` and ``ALARM`` do not count (state names are
-  ``swarm_agent.core.mission.MissionState`` member names). A caller may pass its
-  own ``(T, N)`` boolean ``mask`` instead. A pair of UAVs is compared at an instant
-  only when both are in the mission then.
-- ``min_distance_m``: closest approach of any two UAVs; ``min_distance_other_m``
-  over pairs not in the same flock (flock 0 flies alone, so two UAVs of flock 0
-  are "other"); ``min_distance_flock_m`` over pairs inside a flock. ``None`` when no
-  such pair was ever compared.
-- ``safety_violations``: number of UAV *pairs* (not samples) that ever came closer
-  than their limit: for pairs of different flocks the larger of the two UAVs'
-  ``safety_distance_m``, for flock members the larger of their
-  ``min_flock_distance_m``. ``violations`` lists them.
-- Per UAV: ``min_distance_m`` (to the closest other UAV over its mission),
-  ``path_length_m``: the horizontal path flown while ``FLYING`` (the mission path of
-  the dissertation: the sum of the north/east distances between consecutive samples
-  that are both ``FLYING`` and counted by the mask; the climb, the hover at the start
-  and the landing in ``AT_GOAL`` are left out — a lone UAV's 40 m leg is ≈ 40 m),
-  ``reached_goal`` and ``mission_time_s`` from the runner's ``UavOutcome``
-  (``mission_time_s`` is ``None`` when the goal was not reached).
-- Flock offset: for every member and every mission sample at which at least one other
-  member is in the mission, ``offset = distance to the closest member −
-  d_desired`` (the member's ``desired_flock_distance_m``). A member's samples count
-  from the first sample at which that distance is below its ``max_flock_distance_m``
-  (the member has joined the flock) to the end of its mission. ``offset_mean_m`` is
-  the mean over all counted (member, sample) values of the flock, ``offset_std_m``
-  their population standard deviation; ``samples`` their number. ``None`` when no
-  sample counts (a flock of one, or members that never joined).
-
-- ``airborne``: the same closest approaches and violations over every instant both
-  UAVs are in the air (above ``AIRBORNE_M``), take-off, hovering, landing and ALARM
-  included — the figure safety claims are made on.
-
-Pairwise distances are vectorised over UAV pairs and chunks of time steps.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

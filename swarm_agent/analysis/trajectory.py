@@ -1,18 +1,6 @@
 """Trajectory recording and the ``trajectory.csv`` file (SPEC §10).
 
-The simulator samples every UAV at the same instants (time-aligned samples), so a
-trajectory is stored as ``(T, N)`` numpy arrays — T sample times, N UAVs — rather
-than one record per row; that keeps 1000 UAVs × minutes cheap to record, write and
-analyse.
-
-CSV layout: a header row, then one row per (sample time, UAV), time-major, UAVs in
-the recorder's order. The first columns are exactly SPEC §10's
-``t_s, uav, north_m, east_m, down_m, vn_mps, ve_mps, state``; optional extra columns
-(``speed_mps``, ``flock``, or any other numeric column) follow. ``state`` holds the
-mission state name (``FLYING``, ``AT_GOAL``, …). Times and metric values are written
-with millimetre (millisecond) resolution. Files are written atomically: a temporary
-file in the same directory, then ``os.replace``.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

@@ -2,7 +2,7 @@
 (or on a Dask cluster with ``--cluster``).
 
 Writes ``OUT/runs.csv`` (one row per run, resumable), ``OUT/summary.csv``,
-``OUT/summary.json`` and the summary figures; see ``swarm_agent.experiments.sweep`` for the
+``OUT/summary.json`` and the summary figures; see docs/modules.md for the
 grid file format. Exit 0 when every run completed, 1 when some run raised.
 """
 
@@ -28,9 +28,7 @@ def register(subparsers: Any) -> None:
             "same --out."
         ),
     )
-    p.add_argument(
-        "grid", metavar="GRID.toml", help="grid file (see swarm_agent.experiments.sweep)"
-    )
+    p.add_argument("grid", metavar="GRID.toml", help="grid file (format: docs/modules.md)")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     p.add_argument(
         "--repeat", type=int, default=None, help="runs per setup (default: the grid's, or 30)"

@@ -1,32 +1,6 @@
 """Scenario files: one TOML file describes a whole simulated mission (SPEC §10).
 
-```toml
-name = "ca2"
-duration_limit_s = 180
-[defaults]          # behaviour keys for every UAV
-[world]             # gps, packet_loss (+ extensions below)
-[[uav]]             # id, start, goals, flock, any behaviour key (overrides [defaults])
-```
-
-Extensions beyond SPEC §10 (all optional): top-level ``description``; in ``[world]``
-``latency_s`` and ``jitter_s`` (radio delivery delay: fixed part and uniform random
-extra, s), ``radio_channel`` (``shared``/``off``: the shared 802.15.4 channel),
-``wind_mps = [north, east]`` (steady wind, m/s), ``gust_mps`` (gust amplitude, m/s),
-``seed`` (run seed when ``--seed`` is not given) and ``origin`` (the geodetic origin
-the simulated GPS and the wire format use).
-
-Fault injection (``[[fault]]`` tables, applied by ``swarm_agent.experiments.faults``): each
-has a ``kind`` and that kind's fields, see the ``Fault*`` models below and
-``FAULT_KINDS``. Times: ``at_s`` counts from the mission start (the first UAV to
-enter FLYING); without ``at_s`` a fault acts from the beginning of the run.
-``duration_s`` (none: to the end) bounds it. ``uav`` is a UAV id; radio faults
-without ``uav`` act on every UAV's receiver.
-
-``load_scenario`` validates and raises ``ConfigError`` naming the file, the UAV
-(``uav[2] (id 3).goals``) and the field. Things that are legal but probably not
-meant (UAVs starting inside each other's safety distance, flock members with
-different goals) go to ``Scenario.warnings``.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

@@ -1,18 +1,7 @@
 """A goal that is never free: another UAV hovers on it. Pure: positions and ``now`` in,
 a verdict out. Imports ``core.neighbours`` and the standard library only.
 
-Collision avoidance keeps every UAV of another flock outside the safety distance, so a
-UAV whose goal lies within the safety distance of a UAV that does not move (it never
-heard START, it holds at its own goal, its autopilot holds after a lost link) can never
-reach it: the planner's right turns then take it round and round the hovering UAV for
-as long as the battery lasts. ``GoalBlockWatch`` tells that case apart: the goal has
-been *occupied* — a UAV of another flock (or any UAV, flying alone) within
-``radius_m`` of the goal, slower than ``still_mps`` — without a break for ``after_s``,
-while this UAV is near the goal (within ``watch_within_m``: an occupant that may well
-leave before it arrives does not count) but not at it. The agent then reports
-``goal_blocked`` and holds or lands, as its profile says; when the occupant leaves, the
-watch says so.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

@@ -1,19 +1,6 @@
 """Where the UAV will be when a decision takes effect: the planner's lead time.
 
-The planner's waypoint is ``p + flight_step·n`` (SPEC §3.9), and the flight step is
-long enough for the flight controller to keep ``max_speed`` *if* ``p`` is where the
-vehicle is when the setpoint arrives. It is not: the position comes from telemetry
-that is up to one telemetry period old, and the setpoint waits up to one setpoint
-period in the agent before it is sent. At 2 m/s those 0.1–0.2 s are 0.2–0.4 m of a
-2.05 m step, inside the distance the controller needs to stay at cruise, and a lone
-UAV cruised 8–9 % slow. Planning from the position predicted for the moment the
-setpoint is sent fixes the lag and keeps the meaning of the step: the waypoint is
-still one flight step beyond where the UAV will be, and a step cut short by a flock
-member or the goal still ends at the same point (the distance to it is measured from
-the predicted position too).
-
-Pure: no clock, no I/O; the times are the caller's.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

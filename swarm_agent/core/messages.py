@@ -1,49 +1,6 @@
 """Wire format of the fleet's two messages (SPEC §6): a versioned, fixed-layout,
 little-endian binary codec with HMAC-SHA256 authentication, and the receiver-side
-verifier. Pure: no I/O, no clock (the caller passes ``now_wall_s``). Imports the
-standard library and ``core.neighbours`` only.
-
-Frame layout (all integers little-endian)::
-
-    offset size field
-    0      1    magic 0xA7
-    1      1    format version (1)
-    2      1    message type (MsgType)
-    3      1    key id (which fleet key made the tag)
-    4      2    sender id (u16)
-    6      4    message id (u32, per sender and type, increasing, wraps)
-    10     6    timestamp (u48, units of 10 µs since 2015-01-01T00:00:00Z, like
-                MAVLink 2 signing; 2^48 units last until the year 2104)
-    16     n    payload (type-specific, fixed size)
-    16+n   12   tag: HMAC-SHA256(fleet key, bytes 0..16+n)[:12]
-
-FLOCAM payload (38 bytes): lat, lon (i32, 1e-7 deg), alt (i32, cm above MSL),
-velocity N/E/D (3 × i16, cm/s), acceleration N/E/D (3 × i16, cm/s²), goal lat, lon
-(i32, 1e-7 deg; zero without a goal), flags (u8, bit 0 = has goal, others zero),
-flock group (u16), GPS horizontal accuracy (u16, cm), mission state (u8).
-Frame: 66 bytes. SERVICE payload (3 bytes): command (u8), target id (u16, 0 = all).
-Frame: 31 bytes. Both fit the 100-byte payload of one XBee 802.15.4 frame.
-
-Relayable SERVICE (33 bytes; the same version, told apart by its length): the payload
-has a fourth byte, the hop limit (u8, 1…255, signed with the rest), set by the base
-station; after the tag comes one byte *outside* the tag, the hop count (u8, 0 from the
-base station). An agent that accepts such a frame re-broadcasts the very same bytes
-with the hop count plus one, if the count is below the limit (``relay_copy``). Like the
-TTL in IPsec AH, the count is a mutable field left out of the tag, so every copy keeps
-the base station's tag; the signed limit bounds it (a count above the limit is
-``bad_value``), and the replay check makes every copy after the first a receiver hears
-harmless. Someone without the key can only raise the count of a copy he overheard (so
-that fewer UAVs relay it) — no more than jamming that copy would do. A 31-byte SERVICE
-is a hop limit of 0: never relayed (what agents before the relay sent and accept).
-
-The key id is inside the authenticated header, so a tag cannot be moved to another
-key. A 96-bit tag is far beyond what an attacker can brute-force over a 250 kbit/s
-radio. Replays are stopped the MAVLink-2-signing way: the verifier remembers the
-newest timestamp accepted per (sender, type) and drops anything not newer, and it
-drops frames older than a window (default 60 s) so a receiver that restarts only
-accepts recent recordings — which the neighbour table's message-id check then drops.
-Senders therefore need strictly increasing timestamps; use ``next_timestamp``.
-"""
+verifier (pure: the caller passes ``now_wall_s``). More in docs/modules.md."""
 
 from __future__ import annotations
 

@@ -1,13 +1,6 @@
 """The mission state machine of SPEC §7 (fig. 3.3), pure: events in, transitions out.
 
-``IDLE → PREPARING → AT_START → FLYING → AT_GOAL → (FLYING towards the next goal |
-LANDING) → DONE``; any fault → ``ALARM`` (cancel the mission, land where it is).
-Service commands: START (begin or resume), STOP (hold position: back to AT_START,
-hovering, waiting for START), LAND (land now).
-
-The mission clock runs only while FLYING, so take-off, hovering (also after STOP)
-and landing are excluded, as the dissertation measures mission time.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

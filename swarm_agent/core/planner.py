@@ -1,17 +1,6 @@
 """The planner: collision avoidance (SPEC §3) and flocking with avoidance (SPEC §5).
 
-One pure function, :func:`decide`, turns this UAV's state, its goal and the
-neighbours' estimates into a :class:`Decision`: the next waypoint, the speed limit
-and every intermediate force (for logs and plots). No I/O, no clock: ``now`` is only
-stamped on the result.
-
-Who is who (fig. 4.12): *flock members* are neighbours with ``flock == own.flock != 0``;
-everybody else (another flock group, or none, or everybody when ``own.flock == 0``) is a
-*risky candidate* for collision avoidance. A UAV with ``own.flock != 0`` is *flocking*:
-it always runs the §5 combination, with or without members in range.
-
-The per-neighbour maths is plain Python (a numpy path never paid: docs/decisions.md).
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

@@ -1,14 +1,6 @@
 """Calibration: one UAV alone, flown by the full agent, against the ideal mission times.
 
-The dissertation's ideal mission time of a leg is the trapezoid ``d/v + v/a`` with
-``a = 2.29 m/s²``. :func:`fly_lone_leg` flies one UAV through :func:`simulate` — the
-same ``Agent`` with its coroutines, telemetry, planner and setpoint rates as every
-other run, ideal GPS, no radio loss, nobody else in the sky — and reports its mission
-time (the mission clock: START to entering the goal tolerance), the cruise speed
-reached and the horizontal path flown. ``tests/experiments/test_calibration.py`` holds it to
-3 % on :data:`LEGS` × :data:`SPEEDS`;
-``tools/calibration_table.py`` prints the README's table from it.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

@@ -1,32 +1,6 @@
 """Fault injection: named, reproducible faults as wrappers of the ordinary interfaces.
 
-A scenario's ``[[fault]]`` tables (``swarm_agent.config.scenario.FaultSpec``) become a
-``FaultPlan``. The runner asks the plan for each UAV's radio, vehicle and wall clock
-(``plan.radio(id, inner)``, ``plan.vehicle(id, inner)``, ``plan.wall(id, wall)``) and
-runs ``plan.run(agents)`` beside the agents; without faults every call hands back
-what it was given. The agent cannot tell a faulty part from a sound one:
-
-- ``FaultyRadio`` (receive side: uniform loss, Gilbert-Elliott burst loss, latency
-  and jitter, duplicated and reordered frames; send side: a silent transmitter);
-- ``FaultyVehicle`` (a GPS glitch shifting telemetry *and* the autopilot's frame, stale
-  telemetry, a vehicle call that raises so that the agent's coroutine dies);
-- a skewed wall clock (``clock_skew``);
-- actions of ``FaultPlan.run`` on the world (``link_drop`` with the autopilot's
-  offboard-loss failsafe, ``radio_dead``) and on the loop (``starve``: ``charge_time``).
-
-Timing: ``at_s`` counts from the mission start, the first ``FLYING`` transition of any
-agent (exact: read from the mission histories); a fault without ``at_s`` acts from the
-beginning of the run. All random draws come from generators seeded with the run seed,
-the UAV id and the fault's index, so a run is reproducible and adding a fault does not
-change the draws of the world. ``FaultPlan.report()`` (``metrics.json`` key
-``faults``) says what was injected and how the agents reacted (ALARM, landing,
-neighbour expiries), in loop time like ``trajectory.csv``.
-
-For real radios (``swarm-agent run``, ``swarm-agent base``), ``parse_fault_option``
-reads the compact form ``loss:p=0.3;latency:mean_s=0.5,jitter_s=0.2`` (the value of a
-radio URL's ``fault=`` option, see ``radios.factory``) into the same specs, and
-``url_fault_radio`` puts a radio behind them.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

@@ -1,25 +1,6 @@
 """Fleet files: the UAV hosts a base station deploys to and starts over ssh.
 
-```toml
-[fleet]
-key_file = "fleet.key"            # the fleet's radio key, copied to every host
-ssh_key = "~/.ssh/id_ed25519"     # default ssh identity
-user = "swarm"                    # default ssh user
-workdir = "~/swarm"               # default working directory on the hosts
-swarm_agent = "swarm-agent"       # default command on the hosts
-known_hosts = "~/.ssh/known_hosts"
-
-[[host]]
-name = "uav1"
-address = "192.168.1.11"
-profile = "profiles/uav1.toml"
-```
-
-``load_fleet`` validates the file, every host's profile (rewritten as it will be
-deployed: ``security.key_file = "fleet.key"``, ``logging.dir = "logs"``) and the key
-file, before anything connects; problems are ``ConfigError``s naming the file and the
-field. Local paths resolve against the fleet file's directory (``~`` expands).
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

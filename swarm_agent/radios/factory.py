@@ -1,17 +1,7 @@
 """A radio from its URL: the drivers (``DRIVERS``) each declare their schemes and parse
 their own URLs; this module adds the fault options any radio URL may carry.
 
-Fault modes by URL, for trying a real agent on a bad link (as crazyflie-lib-python's
-``?loss=`` URIs): any radio URL may add ``fault=KIND:KEY=VALUE,...;KIND:...`` (the fault
-kinds of ``[[fault]]`` tables that act on a radio: loss, burst, latency, duplicate,
-reorder, silent) and ``fault_seed=N``; the UDP and XBee URLs also take the shorthands
-``loss=P`` (uniform receive loss) and ``latency=S[&jitter=S]`` (receive delay), e.g.
-``udp-broadcast://:47000?loss=0.3&latency=0.5``. (On ``mem://`` URLs ``loss`` and
-``latency`` stay the medium's own.) The radio is then wrapped in the simulator's
-``FaultyRadio`` (``experiments.faults.url_fault_radio``, imported only then).
-
-``open_radio`` only constructs the radio; ``await radio.open()`` opens it.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

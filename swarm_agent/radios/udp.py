@@ -2,33 +2,7 @@
 and multicast (``udp-multicast://GROUP:PORT?ttl=1&iface=ADDR``), on asyncio
 datagram endpoints.
 
-Each radio has two sockets. The receive socket is bound to the port with
-SO_REUSEADDR and SO_REUSEPORT, so several agents on one machine share the port;
-Linux gives every such socket its own copy of a broadcast or multicast datagram
-(it load-balances only unicast). The send socket is bound to an ephemeral port and
-connected to the destination, which fixes its source (address, port); the kernel
-loops our own broadcasts back to us, and datagrams from exactly that source are
-dropped as our own. The payload carries nothing extra, so frames are the same bytes
-as on an XBee, and ``max_frame_bytes`` defaults to the XBee's 100 (``?mtu=``).
-
-On one machine (SITL, tests) what works, measured on Linux: broadcast to
-``127.255.255.255`` (the loopback broadcast route exists wherever ``lo`` is up) and
-multicast with ``iface=127.0.0.1``. ``255.255.255.255`` also reaches local agents,
-but only when there is a route to send it out on (it fails with "network is
-unreachable" on a machine without a default route); on a Wi-Fi network use it or the
-subnet's broadcast address, e.g. ``192.168.1.255``.
-
-Under a flood (anyone on the network can send datagrams to the port) the receive path
-does as little as it can per datagram: the socket is drained in batches of
-``DRAIN_BATCH`` per wake-up of the event loop (not one select per datagram), so timers
-— the planner tick, the setpoint stream — run between batches whatever arrives; the
-receive buffer is enlarged (``RCVBUF_BYTES``, as far as the OS allows); a
-``FrameFilter`` (magic, version, frame lengths) is compiled into a classic BPF socket
-filter, so on Linux junk is dropped in the kernel and never costs the agent a system
-call (and checked again here where the filter could not be attached); the datagrams the
-kernel dropped (full buffer or filter) are read from ``SO_RXQ_OVFL`` into
-``stats.kernel_dropped``.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

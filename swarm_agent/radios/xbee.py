@@ -1,27 +1,6 @@
 """The XBee radio: broadcast frames through an XBee 802.15.4 module in API mode (digi-xbee).
 
-``XBeeRadio`` drives a local module with digi-xbee's ``Raw802Device`` (the class for
-802.15.4 firmware, XBee 3 included; its node list switched off, see
-``_BroadcastRaw802Device``) over pyserial. digi-xbee is blocking, so opening, writing and
-closing run in the loop's executor.
-
-A send is a TX Request 64-bit (0x00) to the broadcast address; its TX Status (0x89) comes
-back through a digi-xbee packet callback and is awaited on the loop. digi-xbee's own
-``send_data_broadcast`` is not used: its ``SyncRequestSender`` starts waiting only after
-the request is written, so a status that arrives first is missed and the call sleeps its
-whole timeout before reporting success.
-
-Received RX frames (0x80/0x81) are taken from digi-xbee's data queue by one bridge thread,
-in arrival order, and handed to the loop with ``loop.call_soon_threadsafe``. (digi-xbee's
-data-received callbacks run on a 50-worker pool and may reorder frames, which would make
-the message layer drop the late ones as replays.) The same thread watches the serial
-port: once it is gone (USB adapter pulled, digi-xbee's reader died, device closed)
-``healthy`` turns False for good and the agent's supervisor raises ALARM; ``frames()``
-then yields nothing more, and ends on ``close()``.
-
-URL: ``xbee:///dev/ttyUSB0?baud=115200[&timeout=2]`` (``from_url``); ``timeout`` bounds
-each AT command and each wait for a transmit status, in seconds.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

@@ -1,30 +1,6 @@
 """An emulated set of XBee 3 802.15.4 modules on pseudo-terminals — a test tool, not a radio.
 
-Each module is a pty whose slave end (``XBeeEmulator.ports``) a host opens like a real
-``/dev/ttyUSB0``; the emulator speaks the XBee API-frame protocol on the master end
-(API mode 1, or escaped mode 2), answers the AT commands digi-xbee issues when it opens
-a device, and turns a transmit request from one module into a receive frame on every
-other module (optionally losing a seeded share of them), returning a transmit status
-to the sender. It exists so that ``radios.xbee.XBeeRadio`` can be tested, and tried by
-hand, through the real digi-xbee and pyserial code without hardware:
-
-    python -m swarm_agent.radios.xbee_emulator --modules 3
-
-Frame types, following the XBee 3 802.15.4 user guide (Digi 90002273) in legacy API
-output (AO = 0): TX request 64-bit (0x00) and 16-bit (0x01) are answered with TX status
-0x89, Transmit Request 0x10 with Extended Transmit Status 0x8B; receivers get an RX
-16-bit frame (0x81) when the sender has a short address (MY < 0xFFFE) and an RX 64-bit
-frame (0x80) otherwise. AT commands (0x08/0x09 → 0x88) and remote AT commands to another
-emulated module (0x17 → 0x97) are answered from a table of plausible values. NP follows
-the guide's maximum-payload rules: 116 bytes, minus 6 (NP assumes a long destination),
-minus 2 for the app header (MM = 0), minus 6 if the source address is long: 108 with a
-short MY, 102 without; with encryption (EE = 1) 95. A broadcast (short destination
-0xFFFF) may carry NP + 6 bytes; anything larger gets status 0x74.
-
-Runs in one daemon thread (a selector over the master fds), so it never blocks an event
-loop; as emulated hardware it keeps real time (``time.monotonic``), unlike the agent.
-Imports only the standard library.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

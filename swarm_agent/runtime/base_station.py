@@ -1,18 +1,7 @@
 """The base station: broadcast an authenticated START/STOP/LAND and watch the UAVs'
 broadcast mission states until every expected UAV has confirmed it.
 
-A command is *confirmed* by a UAV when a FLOCAM of that UAV received after the first
-send shows a state the command leads to (``CONFIRMING``): START → FLYING (or AT_GOAL),
-STOP → holding or down (AT_START, AT_GOAL, LANDING, DONE), LAND → LANDING or DONE. A
-UAV that was already there confirms it too ("unchanged"). Until every expected UAV
-has confirmed, the command is sent again every ``interval_s``, up to ``timeout_s``; a
-frame lost to a flood or a bad link is then only a delay. Each repeat is a new frame
-(new timestamp), so the agents' replay protection accepts it, and a state machine that
-is already where the command leads ignores it. A UAV that heard a copy relayed by
-another UAV rather than the base station's own frame confirms in the same way: only
-its broadcast state counts. The expected UAVs are those named (``expect``) plus every
-UAV heard; one that never confirms is named in the report.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

@@ -3,12 +3,7 @@ what a fleet frame looks like, so junk is dropped before any cryptography (in th
 kernel where the radio can), and it sums up the frames it refused instead of logging
 each one.
 
-A flood of junk must not fill the disk: one ``frames_rejected`` record per
-``SUMMARY_PERIOD_S`` at most, with the counts by reason (the verifier's, the radio's and
-the kernel's), the rate, and the senders named most often (the sender id in the header:
-unauthenticated, so only a hint). The record's size does not grow with the input
-rate: reasons are a fixed set and only the top ``TOP_SOURCES`` senders are kept.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

@@ -3,13 +3,7 @@
 plus one (``core.messages.relay_copy``), after a short random delay, so that a command
 reaches every UAV connected to the base station through neighbours.
 
-Only frames the verifier *accepted* are offered — a forged, altered, stale or replayed
-frame never is — and the verifier's replay check makes every copy after the first one
-a UAV hears a rejected replay, so each UAV relays each command frame at most once. The
-random delay (uniform in ``0…max_delay_s``) spreads the copies of neighbours that heard
-the same frame, so that they do not all key up at the same instant (on 802.15.4 they
-would collide or back off together). Time comes from the running loop only.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

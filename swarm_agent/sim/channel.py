@@ -1,43 +1,6 @@
 """A shared IEEE 802.15.4 channel for the simulator's radio medium (issue 11).
 
-Every simulated radio shares one 2.4 GHz 802.15.4 channel at 250 kbit/s, as the
-XBee 3 802.15.4 radios of the dissertation do. The distance loss of
-``swarm_agent.sim.models.RadioLossModel`` still decides which receivers could decode a
-frame; on top of it this module models the channel itself:
-
-- **Airtime.** A frame occupies the channel for its PHY protocol data unit:
-  preamble 4 + SFD 1 + PHR 1 bytes (PHY), frame control 2 + sequence number 1 +
-  destination PAN 2 + destination address 2 (broadcast 0xFFFF) + 64-bit source address
-  8 + FCS 2 bytes (MAC), and the payload; 8 bits per byte at 250 kbit/s, i.e. 32 µs a
-  byte. A 66-byte FLOCAM message: 89 bytes, 2.848 ms on air (``airtime_s``). (With the
-  XBee's default 16-bit source address, MY = 0, the MAC header is 6 bytes shorter, and
-  its default Digi header, MM = 0, adds a few: within ±0.2 ms either way.)
-- **Unslotted CSMA-CA** (IEEE 802.15.4-2006 §7.5.1.4, the XBee's non-beacon mode):
-  before each transmission the sender waits a random number of unit back-off periods
-  (0 … 2^BE − 1, 320 µs each; BE starts at macMinBE 3), then listens for one CCA
-  (8 symbols, 128 µs). A busy channel — a frame on air from a radio within
-  ``sense_range_m`` — raises BE (up to macMaxBE 5) and backs off again; after
-  macMaxCSMABackoffs + 1 = 5 busy CCAs the frame is dropped (``lost_cca``). A clear
-  CCA is followed by the RX→TX turnaround (12 symbols, 192 µs) and the frame. So a
-  FLOCAM frame costs its sender on average 1.12 ms of back-off + 0.128 ms CCA +
-  0.192 ms turnaround + 2.848 ms on air ≈ 4.3 ms, of which 2.85–3.2 ms hold the channel
-  (the turnaround is the window in which two senders do not hear each other). XBee
-  broadcasts are not acknowledged, and with the default RR = 0 sent once (Digi's
-  XBee 802.15.4 guide: "if RR = 0, only one packet is broadcast").
-- **Collisions.** A frame is lost at a receiver if any other frame from a sender within
-  ``range_m`` of that receiver overlaps it in time there (no capture effect), and at a
-  receiver that transmits itself meanwhile (half duplex). Hidden terminals follow:
-  two senders out of each other's sensing range both transmit and collide at a
-  receiver between them.
-- **Host jitter.** A frame reaches the radio a random 0 … ``host_jitter_s`` after the
-  agent's ``send`` (the host's timer and serial-link jitter); the simulator's agents
-  wake on its 20 ms physics grid, so without it the frames of UAVs whose timers fall on
-  the same step would meet the channel in the same microsecond, which real ones do not.
-
-Counters and the utilisation go to ``ChannelStats``. Time and scheduling come from the
-caller (``now``, ``call_later``), positions from ``positions()`` (an (N, 3) array of
-every radio's true position), the random draws from ``rng``: deterministic for a seed.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

@@ -1,35 +1,6 @@
 """Virtual time for asyncio: a loop whose clock jumps to the next timer.
 
-``VirtualTimeEventLoop`` is a ``SelectorEventLoop`` whose ``time()`` is a virtual
-clock. Whenever the loop would block in ``select`` waiting for its next timer, it
-first polls the real file descriptors without waiting (``select(0)``); if nothing
-is ready it advances the virtual clock by the timeout and returns at once. So
-sleeping costs no wall time, timers fire in exactly the order and at exactly the
-virtual times they would in real time, and a run is deterministic: the same
-program (without outside I/O) gives the same interleaving on every machine,
-however loaded. Timers due at the same instant fire in the order they were set
-(asyncio leaves that order undefined).
-
-Real I/O still works: sockets and pipes that are ready are served as usual (an
-in-process UDP or TCP exchange over loopback is ready by the next poll). What
-virtual time cannot do is wait for something outside the loop that takes real
-time — another process, or a worker thread (``run_in_executor``). While executor
-jobs are pending the loop therefore waits in real time, advancing the virtual clock
-by the real time waited; and with no timer at all it blocks until I/O arrives,
-exactly like a normal loop.
-
-The simulator's cost is mostly the loop itself (a few hundred thousand timers per
-simulated minute of a large swarm), so outside debug mode the hot paths are lean
-versions of asyncio's own: ``call_soon``/``call_later``/``call_at`` skip the
-checks that only debug mode uses, timers sit in a heap of ``(when, seq, handle)``
-tuples that compares in C rather than through ``TimerHandle.__lt__``, the real
-poll is skipped while only the loop's own wake-up pipe is registered, and
-``_run_once`` runs handles inline. With ``debug=True`` the loop is asyncio's own.
-
-``looptime`` (a pytest plugin with the same idea) was considered: its loop spins
-dozens of no-op iterations before every jump and is built around test fixtures;
-this one is small and has no such cost.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

@@ -1,15 +1,6 @@
 """The simulated world: vehicles, GPS receivers and the radio medium on one event loop.
 
-``SimWorld`` owns the pure models of ``swarm_agent.sim.models`` and steps them in a
-single coroutine, ``run()``, at ``physics_hz`` on the running loop's clock — real
-or virtual (``swarm_agent.sim.vloop``). Agents talk to it only through the handles
-it hands out, which implement the ordinary interfaces: ``world.vehicle(i)`` is a
-``Vehicle`` (``swarm_agent.sim.vehicle.SimVehicle``), ``world.radio(i)`` a ``Radio``
-(``swarm_agent.radios.sim.SimRadio``). Ground truth is published as
-``WorldSample`` snapshots for recorders and metrics.
-
-Indices ``i`` are 0-based positions in the vehicle list; ``ids[i]`` is the UAV id.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

@@ -1,38 +1,6 @@
 """ORCA, optimal reciprocal collision avoidance (van den Berg et al. 2011), as a planner.
 
-The baseline of issue #15: the same inputs as :func:`swarm_agent.core.planner.decide` and
-the same :class:`~swarm_agent.core.planner.Decision`, so only the decision differs.
-
-The maths is RVO2's ``Agent::computeNewVelocity`` without static obstacles — one ORCA
-half-plane per neighbour (:func:`orca_lines`), then the 2-D linear program over the
-max-speed disc (:func:`linear_program2`) and, when it is infeasible, the 3-D program that
-minimises the largest violation (:func:`linear_program3`) — written out here in pure
-python (float64) and tested against the ``pyrvo`` binding of RVO2 on random cases
-(tests/core/test_planners_orca.py). Why not call ``pyrvo`` per decision: it has no
-per-agent entry point, only a whole simulator (``RVOSimulator``: add every agent, step
-them all, read one velocity back), so one decision would compute every neighbour's ORCA
-too (O(n²) at n neighbours, measured in bench/bench_planners.py); it computes in float32;
-and it pulls ir-sim, scipy and shapely onto the companion computer. It stays a
-test-only (dev) dependency, pinned.
-
-How the seed's parameters map (module constants below):
-
-* radius: each UAV is a disc of half the safety distance plus its GPS 2σ, so a pair's
-  combined radius is ``d_safety + 2σ_own + 2σ_neighbour`` (σ as each reports it);
-* time horizon ``τ = d_reaction / v_max``: the time to cross the reaction zone;
-* neighbour distance ``d_safety + 2·d_reaction + 4σ_own``: the combined radius plus what
-  two UAVs closing head-on at full speed cover in τ — farther ones constrain nothing;
-* at most the MAX_NEIGHBOURS closest within that distance (RVO2's ``maxNeighbors``;
-  its examples use 10), so that a decision costs O(1) lines in a crowd;
-* neighbours are taken where they are *now* (dead-reckoned from their last message), with
-  the velocity they last reported — ORCA's own model of the other agent;
-* preferred velocity: towards the goal at ``v_max``; collision case time step: the
-  planner period;
-* the new velocity becomes the offboard setpoint as the force/torque planner's does: a
-  waypoint one flight step (SPEC §3.9) along it, with its length as the speed limit.
-
-Flocks: ORCA has no flocking; with this planner flock members are ordinary neighbours.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

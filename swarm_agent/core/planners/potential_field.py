@@ -1,21 +1,6 @@
 """An artificial potential field (Khatib 1986), the classic baseline of issue #15.
 
-The same inputs as :func:`swarm_agent.core.planner.decide` and the same
-:class:`~swarm_agent.core.planner.Decision`. Attraction: the unit vector to the goal.
-Repulsion from every neighbour closer than ``ρ0 = d_safety + d_reaction`` (the outer
-border of the seed's reaction zone), in the usual form
-
-    F_rep,j = η · (1/ρ_j − 1/ρ0) · 1/ρ_j² · unit(d_j^e),
-
-with ρ_j = ‖d_j^e‖ the estimated distance at the neighbour's next message, as the
-force/torque planner uses it. The gain η puts the balance of one repulsion against the
-attraction at ``ρ* = d_safety + EQUILIBRIUM_SHARE · d_reaction`` (η = ρ*²/(1/ρ* − 1/ρ0)).
-The UAV flies along F = F_att + ΣF_rep at ``v_max · min(1, ‖F‖)``. No torque, no right of
-way: two UAVs head-on stop facing each other where their forces cancel — the local
-minimum the seed's torque is meant to break.
-
-Flocks: no flocking; with this planner flock members are ordinary neighbours.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

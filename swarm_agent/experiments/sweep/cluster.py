@@ -1,13 +1,6 @@
 """Sweeps on a Dask distributed cluster: ``swarm-agent sweep GRID --cluster ADDRESS``.
 
-The grid's runs go to the cluster in batches (one Dask task flies several runs, so the
-per-task overhead stays small); each finished batch's rows come back to this process,
-which appends them to ``runs.csv`` like the process pool does. A worker that dies
-mid-batch loses nothing: the scheduler gives the batch to another worker and, since
-rows are only written when a batch comes back, every run is written exactly once. A
-run that raises becomes a row with status ``error`` inside its batch (the batch itself
-never raises), so it is recorded, not retried for ever.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

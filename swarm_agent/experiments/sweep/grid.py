@@ -1,4 +1,4 @@
-"""The grid file of a sweep (format: ``swarm_agent.experiments.sweep``) read into
+"""The grid file of a sweep (format: docs/modules.md) read into
 setups and group styles."""
 
 from __future__ import annotations
