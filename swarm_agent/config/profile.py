@@ -277,7 +277,7 @@ def check_vehicle_url(url: str) -> str:
 
 
 def check_radio_url(url: str) -> str:
-    """Validate a radio URL by asking its driver (``radios.factory.check_radio_url``)."""
+    """Validate a radio URL by asking its driver (``radios.drivers.check_radio_url``)."""
     if "://" not in url:
         raise PydanticCustomError(
             "config_url",
@@ -285,7 +285,7 @@ def check_radio_url(url: str) -> str:
             {"example": "udp-broadcast://:47000", "got": show(url)},
         )
     from swarm_agent.radios.base import RadioError
-    from swarm_agent.radios.factory import check_radio_url as driver_check
+    from swarm_agent.radios.drivers import check_radio_url as driver_check
 
     try:
         return driver_check(url)
