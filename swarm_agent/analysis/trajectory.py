@@ -1,30 +1,18 @@
 """Trajectory recording and the ``trajectory.csv`` file (SPEC §10).
 
-The simulator samples every UAV at the same instants (time-aligned samples), so a
-trajectory is stored as ``(T, N)`` numpy arrays — T sample times, N UAVs — rather
-than one record per row; that keeps 1000 UAVs × minutes cheap to record, write and
-analyse.
-
-CSV layout: a header row, then one row per (sample time, UAV), time-major, UAVs in
-the recorder's order. The first columns are exactly SPEC §10's
-``t_s, uav, north_m, east_m, down_m, vn_mps, ve_mps, state``; optional extra columns
-(``speed_mps``, ``flock``, or any other numeric column) follow. ``state`` holds the
-mission state name (``FLYING``, ``AT_GOAL``, …). Times and metric values are written
-with millimetre (millisecond) resolution. Files are written atomically: a temporary
-file in the same directory, then ``os.replace``.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from collections.abc import Collection, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
+
+from swarm_agent.files import atomic_write_text
 
 __all__ = [
     "BASE_COLUMNS",
@@ -287,18 +275,6 @@ class TrajectoryRecorder:
         return write_csv(path, self.trajectory())
 
 
-def _atomic_write_text(path: Path, chunks: Iterable[str]) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            for chunk in chunks:
-                fh.write(chunk)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def write_csv(path: str | Path, traj: Trajectory) -> Path:
     """Write a trajectory as CSV atomically (temp file in the same dir + ``os.replace``)."""
     path = Path(path)
@@ -332,7 +308,7 @@ def write_csv(path: str | Path, traj: Trajectory) -> Path:
                     cols.append(vals.tolist())
             yield "".join([fmt % row + "\n" for row in zip(*cols, strict=True)])
 
-    _atomic_write_text(path, chunks())
+    atomic_write_text(path, chunks())
     return path
 
 

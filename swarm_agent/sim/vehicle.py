@@ -9,7 +9,7 @@ from collections.abc import AsyncIterator
 from typing import Any, Protocol
 from urllib.parse import parse_qsl, urlsplit
 
-from swarm_agent.core.neighbours import Vec3
+from swarm_agent.core.neighbours import Vec2, Vec3
 from swarm_agent.sim.models import (
     CommandRejected,
     FloatArray,
@@ -143,7 +143,10 @@ class SimVehicle:
                 )
             self._check_running()
 
-    async def set_position_setpoint(self, position_ned: Vec3, speed_mps: float) -> None:
+    async def set_position_setpoint(
+        self, position_ned: Vec3, speed_mps: float, velocity_ne: Vec2 = (0.0, 0.0)
+    ) -> None:
+        # The model flies the position itself (no P loop to feed forward): velocity ignored.
         self._check_link()
         try:
             self._world.vehicles.set_setpoint(self._i, position_ned, speed_mps)
