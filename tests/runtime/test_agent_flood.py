@@ -113,9 +113,9 @@ async def test_tick_and_setpoints_on_time_under_a_flood(kind: str, tmp_path: Pat
         ticks.append(loop.time())
         plan()
 
-    async def timed_setpoint(p: Any, v: float) -> None:
+    async def timed_setpoint(p: Any, v: float, ff: Any = (0.0, 0.0)) -> None:
         setpoints.append(loop.time())
-        await setpoint(p, v)
+        await setpoint(p, v, ff)
 
     agent._plan_once = timed_plan  # type: ignore[method-assign]
     vehicle.set_position_setpoint = timed_setpoint  # type: ignore[method-assign]
