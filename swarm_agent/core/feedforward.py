@@ -64,7 +64,10 @@ def feedforward_ne(
     s = math.hypot(step_ne[0], step_ne[1])
     if s < 1e-6 or not speed_mps > 0:
         return (0.0, 0.0)
-    v_plan = min(speed_mps, stopping_speed_mps(s, accel_mps2, jerk_mps3, period_s))
+    if braking_distance_m(speed_mps, accel_mps2, jerk_mps3) + speed_mps * period_s <= s:
+        v_plan = speed_mps  # the full flight step (most ticks): no search
+    else:
+        v_plan = stopping_speed_mps(s, accel_mps2, jerk_mps3, period_s)
     v_ff = v_plan - position_gain * max(0.0, s - v_plan * period_s)
     if v_ff <= 0.0:
         return (0.0, 0.0)
