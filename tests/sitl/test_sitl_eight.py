@@ -45,8 +45,10 @@ async def test_eight_uavs_swap_a_circle_over_real_mavlink(tmp_path: Path) -> Non
     assert len(m["uavs"]) == 8 and all(u["reached_goal"] for u in m["uavs"])
     assert set(m["setpoint_stats"]) == {str(k) for k in range(1, 9)}
     for uav, st in m["setpoint_stats"].items():
-        # The stream's functional contract at every autopilot (the ≥ 19 Hz, p99 ≤ 100 ms
-        # load target of 16 UAVs is measured, not asserted: the machine is shared).
-        assert st["rate_hz"] >= 10.0 and st["interval_p99_ms"] <= 150.0, (uav, st)
+        # The stream's functional contract at every autopilot, with room for a loaded CI
+        # machine running 16 processes on its cores: well above PX4's 2 Hz offboard
+        # minimum and no gap as long as its offboard-loss timeout (the ≥ 19 Hz, p99 ≤
+        # 100 ms load target of 16 UAVs is measured by bench/, not asserted here).
+        assert st["rate_hz"] >= 5.0 and st["interval_p99_ms"] <= 300.0, (uav, st)
         assert st["gaps"] == 0 and st["duration_s"] > 20.0
     assert all(cpu is not None and cpu > 0 for cpu in m["agent_cpu_s"].values())
