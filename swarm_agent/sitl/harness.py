@@ -12,7 +12,7 @@ Afterwards the outputs of ``swarm-agent sim`` are written from what the processe
 recorded: ``trajectory.csv`` from the autopilots' ground-truth logs (resampled to
 common 10 Hz instants by linear interpolation; ``state`` is the agent's mission state
 from its JSON log, or ``FC_<mode>`` — the autopilot's flight mode — once the agent
-process has died without finishing), ``metrics.json`` (``swarm_agent.sim.metrics``,
+process has died without finishing), ``metrics.json`` (``swarm_agent.analysis.metrics``,
 mission times from the agents' logs) plus SITL figures: ``setpoint_stats`` (the
 offboard setpoint stream as the autopilot received it), ``agent_cpu_s`` and
 ``autopilot_cpu_s`` (per process, from ``wait4``; ``*_cpu_pct`` over its life), exit
@@ -466,7 +466,7 @@ def build_trajectory(
     the autopilot's flight mode. ``t_s`` counts from ``t0`` (default: the first truth
     sample of any UAV).
     """
-    from swarm_agent.sim.trajectory import Trajectory
+    from swarm_agent.analysis.trajectory import Trajectory
 
     starts = [truth[u].t[0] for u in uav_ids if truth[u].t]
     ends = [truth[u].t[-1] for u in uav_ids if truth[u].t]
@@ -986,8 +986,8 @@ class SitlHarness:
 
     # -- outputs ----------------------------------------------------------------------
     def _collect(self) -> SitlRun:
-        from swarm_agent.sim.metrics import UavOutcome, compute_metrics
-        from swarm_agent.sim.metrics import UavSpec as MetricsSpec
+        from swarm_agent.analysis.metrics import UavOutcome, compute_metrics
+        from swarm_agent.analysis.metrics import UavSpec as MetricsSpec
 
         ids = [s.id for s in self.slots]
         death = {
@@ -1100,7 +1100,7 @@ def _cpu_pct(child: Child | None) -> float | None:
 
 def write_outputs(run: SitlRun, *, figures: bool) -> None:
     """metrics.json, trajectory.csv and (optionally) the figures, as ``swarm-agent sim``."""
-    from swarm_agent.sim.outputs import write_run_outputs
+    from swarm_agent.analysis.outputs import write_run_outputs
 
     write_run_outputs(run.out_dir, run.trajectory, run.metrics, run.scenario, figures=figures)
 
