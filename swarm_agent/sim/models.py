@@ -207,6 +207,16 @@ class VehicleArrayModel:
       acceleration runs out at the jerk limit just as the velocity arrives.
     - The command is limited to ``max_accel`` in magnitude and the real acceleration
       moves towards it by at most ``jerk·dt`` per step.
+    - A vehicle moving across the line to its setpoint (speed ``v_t`` across it) sees
+      that line turn at ``ω = v_t/d``, and a velocity reference ``v·u`` turning at ω
+      needs the jerk ``v·ω²`` just to be followed. The reference speed is capped at
+      ``ORBIT_JERK_SHARE·j/ω²``, so that the jerk-limited acceleration can follow it
+      and still has jerk left to cancel ``v_t``. Without the cap a vehicle that came
+      near its hold point with a little sideways speed could end up circling it for
+      ever (≈ 1.5 m/s at ≈ 1.3 m, the acceleration lagging the turning command by
+      the jerk limit and pumping speed into the circle); with it the circle decays
+      and the vehicle stops on the point, as an autopilot's position hold does.
+      Legs flown straight at their setpoint (``v_t`` = 0) are not affected.
 
     The braking maths plans with ``JERK_MARGIN``/``STOP_JERK_MARGIN`` of the jerk
     limit; the rest absorbs the lag of a discrete step. The result: trapezoid-like
@@ -242,6 +252,8 @@ class VehicleArrayModel:
     """Vertical position gain, 1/s."""
     K_VZ = 5.0
     """Vertical velocity gain, 1/s."""
+    ORBIT_JERK_SHARE = 0.5
+    """Share of the planning jerk a turning velocity reference may take (see above)."""
     TAKEOFF_REACHED_M = 0.2
     """Take-off ends (mode HOLD) within this of the altitude, slower than 0.2 m/s."""
 
@@ -620,6 +632,14 @@ class VehicleArrayModel:
         v2 = vel[:, :2]
         sv = v2 * u
         s_close = sv[:, 0] + sv[:, 1]
+        # Speed across the line to the setpoint: the reference turns at v_t/d, and one
+        # of speed v turning at ω needs jerk v·ω² (see the class docstring).
+        v_t = v2[:, 0] * u[:, 1] - v2[:, 1] * u[:, 0]
+        vt2 = v_t * v_t
+        orbit = vt2 > 0.0
+        if orbit.any():
+            cap = self.ORBIT_JERK_SHARE * self.j_plan * dist * dist / np.maximum(vt2, 1e-200)
+            speed_lim = np.where(orbit, np.minimum(speed_lim, cap), speed_lim)
         # The net acceleration: the part spent against the wind does not move it.
         sa = (acc[:, :2] + dist_est) * u
         a_close = sa[:, 0] + sa[:, 1]
@@ -736,6 +756,7 @@ class VehicleArrayModel:
         speeds = self.cmd_speed.tolist()
         holds = self.hold_point.tolist()
         k_p, k_v, k_z, k_vz = self.K_P, self.K_V, self.K_Z, self.K_VZ
+        orbit_share = self.ORBIT_JERK_SHARE
         zero = (0.0, 0.0, 0.0)
         new_acc: list[tuple[float, float, float]] = []
         for i in range(n):
@@ -783,6 +804,13 @@ class VehicleArrayModel:
             ux = ex * inv
             uy = ey * inv
             s_close = v0 * ux + v1 * uy
+            # The cap of a turning reference (see _move_arrays).
+            v_t = v0 * uy - v1 * ux
+            vt2 = v_t * v_t
+            if vt2 > 0.0:
+                cap = orbit_share * j_plan * dist * dist / (1e-200 if 1e-200 > vt2 else vt2)
+                if cap < speed_lim:
+                    speed_lim = cap
             # braking_speed(dist, a_max, j_plan)
             d = 1e-12 if 1e-12 > dist else dist
             if d <= d_r:

@@ -5,10 +5,11 @@ from __future__ import annotations
 
 import math
 import random
+from pathlib import Path
 
 import pytest
 
-from swarm_agent.config import load_scenario_text
+from swarm_agent.config import load_scenario, load_scenario_text
 from swarm_agent.sim.runner import run_scenario
 
 pytestmark = pytest.mark.slow
@@ -91,3 +92,11 @@ def test_head_on_at_3_mps_with_a_short_reaction_distance_stops_outside_the_safet
         m = run_scenario(load_scenario_text(text), seed=seed)
         assert m["airborne"]["min_distance_m"] >= 5.0
         assert m["all_reached"]
+
+
+def test_goal_area4_seed_14_ends_every_take_off() -> None:
+    # UAV 4 of this run used to circle its take-off hold point at ≈ 1.5 m/s for ever
+    # (the vehicle model's limit cycle, tests/sim/test_models.py) and never arrive.
+    path = Path(__file__).resolve().parents[2] / "scenarios" / "crowds" / "goal_area4.toml"
+    m = run_scenario(load_scenario(path), seed=14)
+    assert m["all_reached"], m.get("uavs")

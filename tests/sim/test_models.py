@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+import swarm_agent.sim.models as models
 from swarm_agent.sim.models import (
     CommandRejected,
     GpsArrayModel,
@@ -525,3 +526,29 @@ def test_bad_packet_loss_is_named(loss: object) -> None:
 def test_bad_limits_are_named() -> None:
     with pytest.raises(ValueError, match="jerk_mps3"):
         VehicleLimits(jerk_mps3=0.0)
+
+
+@pytest.mark.parametrize("rows", [True, False])
+def test_hold_stops_a_vehicle_circling_its_hold_point(
+    monkeypatch: pytest.MonkeyPatch, rows: bool
+) -> None:
+    """The state of a limit cycle the model used to keep for ever (goal_area4 seed 14,
+    UAV 4, never ending its take-off): 1.3 m from the hold point, 1.5 m/s across the
+    line to it, the acceleration pointing at it. A position hold must stop on the point."""
+    monkeypatch.setattr(models, "SCALAR_MAX_VEHICLES", 100 if rows else 0)
+    m = VehicleArrayModel([(1.3, 0.0, -ALT)], rng=np.random.default_rng(0))
+    m.armed[0] = True
+    m.mode[0] = Mode.HOLD
+    m.hold_point[0] = (0.0, 0.0, -ALT)
+    m._set_rows(False)
+    assert m._vel is not None and m._acc is not None
+    m._vel[0] = (0.0, 1.5, 0.0)
+    m._acc[0] = (-1.73, 0.0, 0.0)
+    speeds, dists = [], []
+    for _ in range(int(30 / DT)):
+        m.step(DT)
+        speeds.append(float(np.hypot(*m.vel[0, :2])))
+        dists.append(float(np.hypot(*m.pos[0, :2])))
+    assert max(speeds[-int(10 / DT) :]) < 0.02, max(speeds[-int(10 / DT) :])
+    assert dists[-1] < 0.02, dists[-1]
+    assert max(dists) < 4.0  # it brakes out of the circle, it does not fly off
