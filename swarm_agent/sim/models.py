@@ -207,8 +207,9 @@ class VehicleArrayModel:
       acceleration runs out at the jerk limit just as the velocity arrives.
     - The command is limited to ``max_accel`` in magnitude and the real acceleration
       moves towards it by at most ``jerk·dt`` per step.
-    - A vehicle moving across the line to its setpoint (speed ``v_t`` across it) sees
-      that line turn at ``ω = v_t/d``, and a velocity reference ``v·u`` turning at ω
+    - In the autopilot's own position hold (TAKEOFF, HOLD, LAND), a vehicle moving
+      across the line to its hold point (speed ``v_t`` across it) sees that line turn
+      at ``ω = v_t/d``, and a velocity reference ``v·u`` turning at ω
       needs the jerk ``v·ω²`` just to be followed. The reference speed is capped at
       ``ORBIT_JERK_SHARE·j/ω²``, so that the jerk-limited acceleration can follow it
       and still has jerk left to cancel ``v_t``. Without the cap a vehicle that came
@@ -216,7 +217,9 @@ class VehicleArrayModel:
       ever (≈ 1.5 m/s at ≈ 1.3 m, the acceleration lagging the turning command by
       the jerk limit and pumping speed into the circle); with it the circle decays
       and the vehicle stops on the point, as an autopilot's position hold does.
-      Legs flown straight at their setpoint (``v_t`` = 0) are not affected.
+      Offboard setpoints (POSITION) are flown as before (``ORBIT_CAP_IN_POSITION``):
+      with the cap there too, a UAV turning towards a carrot 2–4 m ahead slowed in
+      sharp turns and the chapter-5 ca3 at 3 m/s, reaction 5 m had a run at 4.62 m.
 
     The braking maths plans with ``JERK_MARGIN``/``STOP_JERK_MARGIN`` of the jerk
     limit; the rest absorbs the lag of a discrete step. The result: trapezoid-like
@@ -254,6 +257,9 @@ class VehicleArrayModel:
     """Vertical velocity gain, 1/s."""
     ORBIT_JERK_SHARE = 0.5
     """Share of the planning jerk a turning velocity reference may take (see above)."""
+    ORBIT_CAP_IN_POSITION = False
+    """Whether the cap also applies to offboard setpoints (POSITION), not only to the
+    autopilot's own hold (see above); off."""
     TAKEOFF_REACHED_M = 0.2
     """Take-off ends (mode HOLD) within this of the altitude, slower than 0.2 m/s."""
 
@@ -637,6 +643,8 @@ class VehicleArrayModel:
         v_t = v2[:, 0] * u[:, 1] - v2[:, 1] * u[:, 0]
         vt2 = v_t * v_t
         orbit = vt2 > 0.0
+        if not self.ORBIT_CAP_IN_POSITION:
+            orbit &= ~position
         if orbit.any():
             cap = self.ORBIT_JERK_SHARE * self.j_plan * dist * dist / np.maximum(vt2, 1e-200)
             speed_lim = np.where(orbit, np.minimum(speed_lim, cap), speed_lim)
@@ -757,6 +765,7 @@ class VehicleArrayModel:
         holds = self.hold_point.tolist()
         k_p, k_v, k_z, k_vz = self.K_P, self.K_V, self.K_Z, self.K_VZ
         orbit_share = self.ORBIT_JERK_SHARE
+        cap_in_position = self.ORBIT_CAP_IN_POSITION
         zero = (0.0, 0.0, 0.0)
         new_acc: list[tuple[float, float, float]] = []
         for i in range(n):
@@ -807,7 +816,7 @@ class VehicleArrayModel:
             # The cap of a turning reference (see _move_arrays).
             v_t = v0 * uy - v1 * ux
             vt2 = v_t * v_t
-            if vt2 > 0.0:
+            if vt2 > 0.0 and (cap_in_position or m != _POSITION):
                 cap = orbit_share * j_plan * dist * dist / (1e-200 if 1e-200 > vt2 else vt2)
                 if cap < speed_lim:
                     speed_lim = cap
