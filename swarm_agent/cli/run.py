@@ -51,7 +51,9 @@ def run(args: argparse.Namespace) -> int:
             cfg = replace(cfg, auto_start=True)
         if args.quiet:
             cfg = replace(cfg, logging=replace(cfg.logging, console=False))
-        vehicle = open_vehicle(profile.vehicle.url, cfg.origin, cfg.params)
+        vehicle = open_vehicle(
+            profile.vehicle.url, cfg.origin, cfg.params, autopilot=profile.vehicle.autopilot
+        )
         radio = open_radio(profile.radio.url, node_id=cfg.uav_id)
     except (ConfigError, KeyFileError, ValueError) as exc:
         raise UsageError(str(exc)) from None

@@ -1,10 +1,11 @@
-"""``swarm-agent sitl SCENARIO.toml --out DIR [--autopilot sim|px4] [--px4-build DIR]``:
+"""``swarm-agent sitl SCENARIO.toml --out DIR [--autopilot sim|px4|ardupilot]``:
 fly a scenario in real time, every UAV an agent process on its own autopilot process
-(``swarm-agent autopilot-sim``, or PX4 SIH with ``--autopilot px4``), over MAVLink and
+(``swarm-agent autopilot-sim``, PX4 SIH with ``--autopilot px4``, ArduCopter SITL with
+``--autopilot ardupilot``), over MAVLink and
 the UDP broadcast radio on loopback (see :mod:`swarm_agent.sitl.harness`). Writes the
 outputs of ``swarm-agent sim`` plus setpoint-stream and CPU figures. Exit 0 when the
 run completed (whatever the metrics say), 1 when it could not be carried out, 2 on bad
-input (scenario, options, no PX4 build for ``--autopilot px4``)."""
+input (scenario, options, no PX4 or ArduPilot build for the autopilot asked for)."""
 
 from __future__ import annotations
 
@@ -35,15 +36,21 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--out", type=Path, required=True, help="output directory")
     p.add_argument(
         "--autopilot",
-        choices=("sim", "px4"),
+        choices=("sim", "px4", "ardupilot"),
         default="sim",
-        help="swarm-agent autopilot-sim (default) or PX4 SITL with SIH",
+        help="swarm-agent autopilot-sim (default), PX4 SITL with SIH, or ArduCopter SITL",
     )
     p.add_argument(
         "--px4-build",
         type=Path,
         help="PX4 build directory with bin/px4 (default: $SWARM_AGENT_PX4_BUILD or "
         "~/PX4-Autopilot/build/px4_sitl_default)",
+    )
+    p.add_argument(
+        "--ardupilot-build",
+        type=Path,
+        help="ArduPilot tree with build/sitl/bin/arducopter (default: "
+        "$SWARM_AGENT_ARDUPILOT_BUILD or ~/ardupilot)",
     )
     p.add_argument(
         "--fast",
@@ -55,7 +62,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         action="append",
         default=[],
         metavar="NAME=VALUE",
-        help="PX4 parameter for every autopilot (repeatable)",
+        help="autopilot parameter (PX4 or ArduPilot name) for every autopilot (repeatable)",
     )
     p.add_argument("--seed", type=int, default=0, help="recorded in metrics.json")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
@@ -101,10 +108,18 @@ def run(args: argparse.Namespace) -> int:
             raise UsageError(f"--param: {exc}") from None
     if args.px4_build is not None and args.autopilot != "px4":
         raise UsageError("--px4-build needs --autopilot px4")
+    if args.ardupilot_build is not None and args.autopilot != "ardupilot":
+        raise UsageError("--ardupilot-build needs --autopilot ardupilot")
     if args.autopilot == "px4":
         from swarm_agent.sitl.px4 import px4_unavailable_reason
 
         reason = px4_unavailable_reason(args.px4_build)
+        if reason is not None:
+            raise UsageError(reason)
+    if args.autopilot == "ardupilot":
+        from swarm_agent.sitl.ardupilot import ardupilot_unavailable_reason
+
+        reason = ardupilot_unavailable_reason(args.ardupilot_build)
         if reason is not None:
             raise UsageError(reason)
     scenario = load_scenario(args.scenario)
@@ -115,6 +130,7 @@ def run(args: argparse.Namespace) -> int:
     options = SitlOptions(
         autopilot=args.autopilot,
         px4_build=args.px4_build,
+        ardupilot_build=args.ardupilot_build,
         autopilot_params=params,
         fast=args.fast,
         seed=args.seed,

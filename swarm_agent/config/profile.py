@@ -342,6 +342,9 @@ class VehicleSection(ConfigModel):
     ]
     """``sim://[?start=N,E]``, ``udp://:14540``, ``tcp://HOST:PORT`` or
     ``serial:///dev/ttyACM0:921600`` (MAVSDK connection strings)."""
+    autopilot: Literal["auto", "px4", "ardupilot"] = "auto"
+    """The flight controller's firmware: ``auto`` takes it from the heartbeat (ArduPilot
+    → ArduCopter in GUIDED, else PX4 offboard); ignored for ``sim://``."""
 
     @property
     def is_sim(self) -> bool:

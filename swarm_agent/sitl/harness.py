@@ -1,7 +1,8 @@
 """Software in the loop: a scenario (SPEC §10) flown in real time by real processes.
 
-Every UAV is two processes: its autopilot — ``swarm-agent autopilot-sim`` (default) or
-a PX4 SIH instance (:mod:`swarm_agent.sitl.px4`) — and its agent, ``swarm-agent run``
+Every UAV is two processes: its autopilot — ``swarm-agent autopilot-sim`` (default),
+a PX4 SIH instance (:mod:`swarm_agent.sitl.px4`) or ArduCopter SITL
+(:mod:`swarm_agent.sitl.ardupilot`) — and its agent, ``swarm-agent run``
 with a mission profile written here, talking MAVLink (MAVSDK over UDP on loopback) to
 its own autopilot. The agents talk to each other over the UDP broadcast radio on
 loopback (``udp-broadcast://127.255.255.255:PORT``), authenticated with a fleet key
@@ -19,7 +20,8 @@ process, from ``wait4``), exit codes, alarms and the run's events; and the figur
 
 Layout of OUT: ``sitl/`` (fleet key, one profile per UAV), ``logs/uavN.jsonl`` (agent
 logs), ``logs/*.out`` (console output of every process), ``truth/uavN.jsonl``
-(autopilot ground truth), ``px4/`` (PX4 working directories), then the sim's outputs.
+(autopilot ground truth), ``px4/``, ``ardupilot/`` (working directories), then the sim's
+outputs.
 
 Ports: every run picks its MAVLink and radio ports at random in 20000–32000 and
 checks that they are free, so several runs can share a machine (PX4's ports are
@@ -34,8 +36,9 @@ SIGKILL — when the run ends, however it ends.
 
 May import the standard library, numpy, ``swarm_agent.core``, ``swarm_agent.config``,
 ``swarm_agent.radios``, ``swarm_agent.runtime`` (keys, base station),
-``swarm_agent.sim`` (metrics, trajectory, figures), ``swarm_agent.config.toml_out`` and
-``swarm_agent.sitl.px4``; never the agent itself (it runs in its own processes).
+``swarm_agent.sim`` (metrics, trajectory, figures), ``swarm_agent.config.toml_out``,
+``swarm_agent.sitl.px4`` and ``swarm_agent.sitl.ardupilot``; never the agent itself (it
+runs in its own processes).
 """
 
 from __future__ import annotations
@@ -91,9 +94,11 @@ class SitlError(Exception):
 class SitlOptions:
     """How to run a scenario in SITL."""
 
-    autopilot: Literal["sim", "px4"] = "sim"
+    autopilot: Literal["sim", "px4", "ardupilot"] = "sim"
     px4_build: Path | None = None
     """PX4 build directory (``--autopilot px4``); None: search (see ``sitl.px4``)."""
+    ardupilot_build: Path | None = None
+    """ArduPilot tree (``--autopilot ardupilot``); None: search (see ``sitl.ardupilot``)."""
     autopilot_params: Mapping[str, float] = field(default_factory=dict)
     """PX4 parameters for every autopilot (``autopilot-sim --param`` or ``PX4_PARAM_*``)."""
     fast: bool = False
@@ -109,7 +114,10 @@ class SitlOptions:
     """After SIGTERM, how long a process gets before SIGKILL."""
 
     def autopilot_param_set(self) -> dict[str, float]:
-        return {**(FAST_AUTOPILOT_PARAMS if self.fast else {}), **self.autopilot_params}
+        fast = FAST_AUTOPILOT_PARAMS
+        if self.autopilot == "ardupilot":
+            from swarm_agent.sitl.ardupilot import FAST_PARAMS as fast
+        return {**(fast if self.fast else {}), **self.autopilot_params}
 
 
 # ------------------------------------------------------------------------------ processes
@@ -551,6 +559,7 @@ def profile_document(
     key_file: Path,
     log_dir: Path,
     ready_timeout_s: float = 60.0,
+    autopilot: str = "auto",
 ) -> dict[str, Any]:
     """The mission profile (as a TOML document) of one UAV of ``scenario``."""
     o = scenario.world.origin
@@ -562,7 +571,7 @@ def profile_document(
     alt = params.altitude_m
     return {
         "uav": {"id": int(spec.id), "flock": int(spec.flock), "name": f"uav{spec.id}"},
-        "vehicle": {"url": vehicle_url},
+        "vehicle": {"url": vehicle_url, "autopilot": autopilot},
         "radio": {"url": radio_url},
         "security": {"key_file": str(key_file)},
         "mission": {
@@ -670,6 +679,12 @@ class SitlHarness:
                 raise SitlError(reason)
             if len(uavs) > MAX_INSTANCES:
                 raise SitlError(f"PX4 SITL runs at most {MAX_INSTANCES} UAVs, got {len(uavs)}")
+        if opts.autopilot == "ardupilot":
+            from swarm_agent.sitl.ardupilot import ardupilot_unavailable_reason
+
+            reason = ardupilot_unavailable_reason(opts.ardupilot_build)
+            if reason is not None:
+                raise SitlError(reason)
         out = self.out_dir
         sitl_dir, log_dir, truth_dir = out / "sitl", out / "logs", out / "truth"
         for d in (sitl_dir, log_dir, truth_dir):
@@ -680,11 +695,12 @@ class SitlHarness:
         self._keyring = msg.Keyring({1: new_key()})
         write_keyfile(key_file, self._keyring, overwrite=True)
 
-        ports = pick_ports(1 + (len(uavs) if opts.autopilot == "sim" else 0))
+        own_ports = {"sim": len(uavs), "px4": 0, "ardupilot": len(uavs) + 1}[opts.autopilot]
+        ports = pick_ports(1 + own_ports)
         self.radio_port = ports[0]
         radio_url = f"udp-broadcast://{RADIO_BROADCAST_ADDR}:{self.radio_port}"
         for k, spec in enumerate(uavs):
-            if opts.autopilot == "sim":
+            if opts.autopilot in ("sim", "ardupilot"):
                 url = f"udpin://127.0.0.1:{ports[1 + k]}"
             else:
                 from swarm_agent.sitl.px4 import API_PORT_BASE
@@ -721,6 +737,8 @@ class SitlHarness:
 
         if opts.autopilot == "sim":
             self._start_sim_autopilots()
+        elif opts.autopilot == "ardupilot":
+            await self._start_ardupilot_autopilots(ports[-1])
         else:
             await self._start_px4_autopilots()
         self._watcher = asyncio.create_task(self._watch(), name="sitl-watch")
@@ -807,6 +825,46 @@ class SitlHarness:
                 inst.argv(),
                 output=self.out_dir / "logs" / f"autopilot{slot.id}.out",
                 env=inst.env(),
+                cwd=workdir,
+            )
+
+    async def _start_ardupilot_autopilots(self, observer_port: int) -> None:
+        import shutil
+
+        from swarm_agent.sitl.ardupilot import ArduPilotInstance, find_ardupilot_build
+        from swarm_agent.sitl.px4 import MavlinkObserver
+
+        build = find_ardupilot_build(self.options.ardupilot_build)
+        assert build is not None
+        observer = MavlinkObserver(
+            f"udpin://127.0.0.1:{observer_port}",
+            self.origin,
+            {s.sysid: s.truth_log for s in self.slots},
+        )
+        self._observer_task = asyncio.create_task(observer.run(), name="ardupilot-observer")
+        await asyncio.wait_for(observer.ready.wait(), 10.0)
+        for slot in self.slots:
+            workdir = self.out_dir / "ardupilot" / f"instance_{slot.index}"
+            if workdir.exists():
+                shutil.rmtree(workdir)  # eeprom.bin keeps the parameters of an earlier run
+            workdir.mkdir(parents=True)
+            home = self.origin.to_geodetic(
+                float(slot.spec.start[0]), float(slot.spec.start[1]), 0.0
+            )
+            inst = ArduPilotInstance(
+                slot.index,
+                build,
+                workdir,
+                home,
+                agent_port=int(slot.vehicle_url.rsplit(":", 1)[1]),
+                observer_port=observer_port,
+                params=self.options.autopilot_param_set(),
+            )
+            inst.params_file.write_text(inst.params_text(), encoding="utf-8")
+            slot.autopilot = Child(
+                f"arducopter-{slot.index}",
+                inst.argv(),
+                output=self.out_dir / "logs" / f"autopilot{slot.id}.out",
                 cwd=workdir,
             )
 

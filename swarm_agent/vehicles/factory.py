@@ -11,8 +11,11 @@ from swarm_agent.vehicles.base import Vehicle
 MAVSDK_SCHEMES = ("udp", "udpin", "udpout", "tcp", "tcpin", "tcpout", "serial")
 
 
-def open_vehicle(url: str, origin: Origin, params: BehaviourParams) -> Vehicle:
-    """The vehicle behind ``url`` (not yet connected). ValueError for an unknown scheme."""
+def open_vehicle(
+    url: str, origin: Origin, params: BehaviourParams, *, autopilot: str = "auto"
+) -> Vehicle:
+    """The vehicle behind ``url`` (not yet connected); ``autopilot`` (auto, px4,
+    ardupilot) for a MAVLink one. ValueError for an unknown scheme."""
     scheme = urlsplit(url).scheme
     if scheme == "sim":
         from swarm_agent.vehicles.sim import open_sim_vehicle
@@ -21,7 +24,7 @@ def open_vehicle(url: str, origin: Origin, params: BehaviourParams) -> Vehicle:
     if scheme in MAVSDK_SCHEMES:
         from swarm_agent.vehicles.mavsdk_vehicle import MavsdkVehicle
 
-        return MavsdkVehicle(url, origin)
+        return MavsdkVehicle(url, origin, autopilot=autopilot)
     raise ValueError(
         f"vehicle url {url!r}: unknown scheme {scheme!r} "
         f"(expected sim:// or one of {', '.join(s + '://' for s in MAVSDK_SCHEMES)})"

@@ -1,5 +1,15 @@
-"""The ``Vehicle`` for a real flight controller (PX4) — or ``swarm-agent autopilot-sim`` —
-over MAVLink, through the MAVSDK 4.x native binding (``mavsdk.asyncio``).
+"""The ``Vehicle`` for a real flight controller (PX4 or ArduCopter) — or ``swarm-agent
+autopilot-sim`` — over MAVLink, through the MAVSDK 4.x native binding (``mavsdk.asyncio``).
+
+Autopilot. ``autopilot="auto"`` (the default) takes the family from the heartbeat
+(MAVSDK's ``autopilot_type``: ArduPilot → ArduCopter, anything else → PX4); "px4" or
+"ardupilot" say it outright. What differs lives in :mod:`swarm_agent.vehicles.ardupilot`;
+for ArduCopter: GUIDED is the offboard mode (entered before arming, since ArduCopter
+takes off in GUIDED, and confirmed from the heartbeat before ``start_offboard``
+returns), the speed limit is ``WPNAV_SPEED`` in cm/s plus MAV_CMD_DO_CHANGE_SPEED, and
+the telemetry streams are requested on connect (REQUEST_DATA_STREAM). ArduCopter holds
+its last position target for ever (no offboard-loss failsafe for position targets):
+an agent that dies leaves its UAV hovering at the last setpoint (see the README).
 
 Each instance owns its own ``Mavsdk`` (its own sockets and threads), so several agents
 can run in one process or in several, each on its own connection URL.
@@ -18,7 +28,7 @@ Speed. In offboard position control PX4 caps the horizontal speed at the paramet
 position loop's output), so the requested ``speed_mps`` is written to that parameter —
 before offboard starts, and afterwards whenever it changes by more than 5 cm/s, at most
 once a second, by a background task so the setpoint call stays cheap.
-``speed_limit_param=None`` turns this off (an autopilot with another parameter name).
+``speed_limit=False`` turns this off.
 
 Link health. The link is lost when MAVSDK reports the system disconnected (no
 heartbeat for about 3 s) or when no position has arrived for ``link_timeout_s``; then
@@ -47,6 +57,7 @@ from urllib.parse import parse_qs, urlsplit
 
 from swarm_agent.core.geo import Origin
 from swarm_agent.core.neighbours import Vec3
+from swarm_agent.vehicles.ardupilot import PX4, AutopilotDialect, choose_dialect
 from swarm_agent.vehicles.base import Telemetry, VehicleError
 
 log = logging.getLogger(__name__)
@@ -54,7 +65,7 @@ log = logging.getLogger(__name__)
 MAV_CMD_DO_SET_MODE = 176
 MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
 MAV_MODE_FLAG_SAFETY_ARMED = 128
-PX4_MAIN_MODE_OFFBOARD = 6
+MAV_CMD_DO_CHANGE_SPEED = 178
 MAV_FRAME_GLOBAL_INT = 5
 AUTOPILOT_COMPONENT_ID = 1
 SETPOINT_TYPE_MASK = 0b1101_1111_1000
@@ -63,6 +74,8 @@ SPEED_PARAM_TOLERANCE_MPS = 0.05
 SPEED_PARAM_MIN_INTERVAL_S = 1.0
 SETPOINT_FRESH_S = 0.5
 """start_offboard wants a setpoint sent at most this long ago."""
+MODE_CONFIRM_S = 3.0
+"""How long start_offboard waits for the heartbeat to report the new mode (1 Hz)."""
 ACCEL_FILTER = 0.5
 """Weight of a new finite-difference sample in the acceleration estimate."""
 
@@ -168,7 +181,8 @@ class MavsdkVehicle:
         connect_timeout_s: float = 10.0,
         link_timeout_s: float = 2.0,
         takeoff_tolerance_m: float = 0.5,
-        speed_limit_param: str | None = "MPC_XY_VEL_MAX",
+        speed_limit: bool = True,
+        autopilot: str = "auto",
         telemetry_rate_hz: float = 10.0,
         max_connect_attempts: int = 3,
     ) -> None:
@@ -186,10 +200,14 @@ class MavsdkVehicle:
             if not math.isfinite(value) or value <= 0:
                 raise ValueError(f"{name}: must be a finite number > 0, got {value}")
         self.system_id = system_id
+        choose_dialect(autopilot, "UNKNOWN")  # ValueError now for a bad setting
+        self.autopilot = autopilot
+        self.dialect: AutopilotDialect = PX4
+        """The autopilot family, known once connected."""
         self.connect_timeout_s = connect_timeout_s
         self.link_timeout_s = link_timeout_s
         self.takeoff_tolerance_m = takeoff_tolerance_m
-        self.speed_limit_param = speed_limit_param
+        self.speed_limit = speed_limit
         self.telemetry_period_s = 1.0 / telemetry_rate_hz
         self.max_connect_attempts = max_connect_attempts
         self._state = _State()
@@ -254,12 +272,17 @@ class MavsdkVehicle:
         self._mavsdk = mavsdk
         self._system = system
         self._target_sysid = await system.get_system_id()
+        detected = getattr(await system.autopilot_type(), "name", "UNKNOWN")
+        self.dialect = choose_dialect(self.autopilot, str(detected))
+        log.info("vehicle %s: autopilot %s (heartbeat: %s)", self.url, self.dialect.name, detected)
         self._telemetry = TelemetryAsync(system)
         self._action = ActionAsync(system)
         self._param = ParamAsync(system)
         self._direct = MavlinkDirectAsync(system)
         self._t0 = loop.time()
         self._state.connected = True
+        for stream_id, rate_hz in self.dialect.stream_rates_hz.items():
+            await self._request_stream(stream_id, rate_hz)
         for rate_setter in (
             self._telemetry.set_rate_position,
             self._telemetry.set_rate_velocity_ned,
@@ -277,7 +300,7 @@ class MavsdkVehicle:
         self._spawn("health", tel.subscribe_health, self._on_health)
         self._spawn("home", tel.subscribe_home, self._on_home)
         self._spawn("connection", system.is_connected_state, self._on_connected)
-        if self.speed_limit_param is not None:
+        if self.speed_limit:
             self._tasks.append(
                 asyncio.create_task(self._speed_limit_writer(), name="vehicle-speed-limit")
             )
@@ -486,6 +509,9 @@ class MavsdkVehicle:
             raise VehicleError(f"{what} refused by the autopilot: {result}") from exc
 
     async def arm(self) -> None:
+        if self.dialect.mode_before_arm:
+            # ArduCopter takes off only in GUIDED, and arms there without a throttle stick.
+            await self._set_mode("arm", self.dialect.offboard_custom_mode)
         await self._command("arm", lambda: self._action.arm())
 
     async def disarm(self) -> None:
@@ -568,47 +594,102 @@ class MavsdkVehicle:
         self._speed_event.set()
 
     async def start_offboard(self) -> None:
-        from mavsdk.exceptions import MavsdkError
-        from mavsdk.plugins.mavlink_direct import MavlinkMessage
-
         self._require_link("start_offboard")
         if self._now() - self._setpoint_sent_s > SETPOINT_FRESH_S:
             raise VehicleError(
                 "start_offboard: stream position setpoints first (set_position_setpoint "
                 "at ≥ 10 Hz for about a second)"
             )
-        if self.speed_limit_param is not None:
+        if self.speed_limit:
             await self._apply_speed_limit(force=True)
+        await self._set_mode("start_offboard", self.dialect.offboard_custom_mode)
+        if self.dialect.name == "ardupilot":
+            # ArduCopter drops position targets outside GUIDED: see it reported first
+            # (MAVSDK reports GUIDED as OFFBOARD).
+            await self._wait_for(
+                "start_offboard (GUIDED)",
+                MODE_CONFIRM_S,
+                lambda: self._state.flight_mode == "OFFBOARD",
+            )
+            if self.speed_limit and self._speed_applied is not None:
+                await self._change_speed(self._speed_applied)
+
+    async def _set_mode(self, what: str, custom_mode: int) -> None:
+        """MAV_CMD_DO_SET_MODE to the autopilot's ``custom_mode``; VehicleError unless ACCEPTED."""
         base_mode = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
         if self._state.armed:
             base_mode |= MAV_MODE_FLAG_SAFETY_ARMED
-        command = {
+        result = await self._command_long(what, MAV_CMD_DO_SET_MODE, base_mode, custom_mode)
+        if result != 0:
+            raise VehicleError(
+                f"{what}: mode change refused by the autopilot (MAV_RESULT {result})"
+            )
+
+    async def _command_long(self, what: str, command: int, *params: float) -> int | None:
+        """Send COMMAND_LONG ``command`` with ``params`` (param1 first) and wait for the ACK;
+        its MAV_RESULT."""
+        from mavsdk.exceptions import MavsdkError
+        from mavsdk.plugins.mavlink_direct import MavlinkMessage
+
+        self._require_link(what)
+        values = [float(v) for v in params] + [0.0] * (7 - len(params))
+        fields: dict[str, float | int] = {
             "target_system": self._target_sysid,
             "target_component": AUTOPILOT_COMPONENT_ID,
-            "command": MAV_CMD_DO_SET_MODE,
+            "command": command,
             "confirmation": 0,
-            "param1": float(base_mode),
-            "param2": float(PX4_MAIN_MODE_OFFBOARD),
-            "param3": 0.0,
-            "param4": 0.0,
-            "param5": 0.0,
-            "param6": 0.0,
-            "param7": 0.0,
         }
+        fields.update({f"param{k + 1}": v for k, v in enumerate(values)})
         try:
             ack = await self._direct.send_command(
                 MavlinkMessage(
                     message_name="COMMAND_LONG",
                     target_system_id=self._target_sysid,
                     target_component_id=AUTOPILOT_COMPONENT_ID,
-                    fields_json=json.dumps(command),
+                    fields_json=json.dumps(fields),
                 )
             )
         except MavsdkError as exc:
-            raise VehicleError(f"start_offboard: no answer from the autopilot: {exc}") from exc
+            raise VehicleError(f"{what}: no answer from the autopilot: {exc}") from exc
         result = json.loads(ack.fields_json or "{}").get("result")
+        return int(result) if isinstance(result, int | float) else None
+
+    async def _request_stream(self, stream_id: int, rate_hz: float) -> None:
+        """REQUEST_DATA_STREAM on this link (ArduPilot: sets its ``MAVn_*`` rate for it)."""
+        from mavsdk.exceptions import MavsdkError
+        from mavsdk.plugins.mavlink_direct import MavlinkMessage
+
+        fields = {
+            "target_system": self._target_sysid,
+            "target_component": AUTOPILOT_COMPONENT_ID,
+            "req_stream_id": stream_id,
+            "req_message_rate": max(1, round(rate_hz)),
+            "start_stop": 1,
+        }
+        try:
+            await self._direct.send_message(
+                MavlinkMessage(
+                    message_name="REQUEST_DATA_STREAM",
+                    target_system_id=self._target_sysid,
+                    target_component_id=AUTOPILOT_COMPONENT_ID,
+                    fields_json=json.dumps(fields),
+                )
+            )
+        except MavsdkError as exc:
+            raise VehicleError(f"vehicle url {self.url!r}: stream request failed: {exc}") from exc
+
+    async def _change_speed(self, speed_mps: float) -> None:
+        """MAV_CMD_DO_CHANGE_SPEED: ArduCopter's running GUIDED controller takes the new
+        limit at once (it reads WPNAV_SPEED only when it starts)."""
+        from swarm_agent.vehicles.ardupilot import SPEED_TYPE_GROUNDSPEED
+
+        result = await self._command_long(
+            "speed limit", MAV_CMD_DO_CHANGE_SPEED, SPEED_TYPE_GROUNDSPEED, speed_mps, -1.0
+        )
         if result != 0:
-            raise VehicleError(f"start_offboard refused by the autopilot (MAV_RESULT {result})")
+            raise VehicleError(
+                f"speed limit: DO_CHANGE_SPEED {speed_mps:g} refused (MAV_RESULT {result})"
+            )
 
     # -- speed limit ------------------------------------------------------------------
     async def _speed_limit_writer(self) -> None:
@@ -630,7 +711,7 @@ class MavsdkVehicle:
 
         async with self._speed_lock:
             want = self._speed_wanted
-            if want is None or self.speed_limit_param is None:
+            if want is None or not self.speed_limit:
                 return
             applied = self._speed_applied
             if applied is not None and abs(want - applied) < SPEED_PARAM_TOLERANCE_MPS:
@@ -639,10 +720,14 @@ class MavsdkVehicle:
                 self._speed_event.set()
                 return
             self._speed_set_s = self._now()
+            d = self.dialect
             try:
-                await self._param.set_param_float(self.speed_limit_param, want)
+                await self._param.set_param_float(d.speed_param, d.speed_param_value(want))
             except MavsdkError as exc:
                 raise VehicleError(
-                    f"could not set the speed limit {self.speed_limit_param}={want:g}: {exc}"
+                    f"could not set the speed limit {d.speed_param}="
+                    f"{d.speed_param_value(want):g}: {exc}"
                 ) from exc
+            if d.change_speed_command and self._state.flight_mode == "OFFBOARD":
+                await self._change_speed(want)
             self._speed_applied = want
