@@ -27,7 +27,7 @@ from swarm_agent.sitl.ardupilot import (
     ardupilot_unavailable_reason,
     find_ardupilot_build,
 )
-from swarm_agent.sitl.harness import SitlError, SitlHarness, SitlOptions
+from swarm_agent.sitl.harness import FC_PREFIX, SitlError, SitlHarness, SitlOptions
 from swarm_agent.vehicles.ardupilot import (
     ARDUCOPTER,
     PX4,
@@ -266,3 +266,87 @@ async def test_ca2_on_two_arducopters_reaches_the_goals_turning_right(tmp_path: 
     # The autopilot itself reported its flight (GUIDED shows as OFFBOARD in MAVSDK).
     truth = [json.loads(x) for x in (tmp_path / "truth" / "uav1.jsonl").read_text().splitlines()]
     assert any(r["mode"] == "OFFBOARD" and r["in_air"] for r in truth)
+
+
+@pytest.mark.sitl
+@pytest.mark.ardupilot
+@needs_build
+async def test_killed_arducopter_sends_its_agent_to_alarm(tmp_path: Path) -> None:
+    async with harness(tmp_path) as h:
+        await h.launch()
+        await h.start_mission()
+
+        def under_way() -> bool:
+            p1, p2 = h.position(1), h.position(2)
+            return (
+                p1 is not None
+                and p2 is not None
+                and p1[0] - p2[0] > 10.0
+                and flying(h, 1)
+                and flying(h, 2)
+            )
+
+        assert await h.wait_for(under_way, 60.0), h.states()
+        h.kill_autopilot(1)
+        assert await h.wait_for(lambda: h.states()[1] == "ALARM", 15.0), h.states()
+        reason = h.slot(1).agent_track.alarm_reason or ""
+        assert "link" in reason or "telemetry" in reason, reason
+        run = await h.finish()
+    m = run.metrics
+    assert m["final_states"] == {"1": "ALARM", "2": "DONE"}
+    assert m["exit_codes"]["1"]["agent"] == 1
+    assert m["exit_codes"]["1"]["autopilot"] == -9
+    assert "2" not in m["alarms"]
+    uav2 = next(u for u in m["uavs"] if u["id"] == 2)
+    assert uav2["reached_goal"]
+    assert min_true_distance(run.trajectory) >= SAFETY_M
+
+
+@pytest.mark.sitl
+@pytest.mark.ardupilot
+@needs_build
+async def test_killed_agent_leaves_its_arducopter_holding_at_the_last_target(
+    tmp_path: Path,
+) -> None:
+    """ArduCopter holds a GUIDED position target for ever (GUID_TIMEOUT covers velocity
+    and acceleration targets only): the UAV whose agent died stops at its last setpoint
+    and hovers there, still in GUIDED, while the other one finishes its mission."""
+    loop = asyncio.get_running_loop()
+    async with harness(tmp_path) as h:
+        await h.launch()
+        await h.start_mission()
+
+        def passed() -> bool:
+            p1, p2 = h.position(1), h.position(2)
+            return p1 is not None and p2 is not None and p1[0] - p2[0] > 10.0 and flying(h, 1)
+
+        assert await h.wait_for(passed, 60.0), h.states()
+        killed_s = loop.time()
+        h.kill_agent(1)
+        truth = h.slot(1).truth
+        # Well past any failsafe timeout ArduCopter could have (FS_GCS_TIMEOUT ≥ 2 s).
+        assert await h.wait_for(lambda: bool(truth.t) and truth.t[-1] > killed_s + 8.0, 30.0)
+        assert flying(h, 2) or h.states()[2] in ("AT_GOAL", "LANDING", "DONE")
+        run = await h.finish()
+    m = run.metrics
+    assert m["final_states"]["2"] == "DONE"
+    assert m["exit_codes"]["1"]["agent"] == -9
+    assert "2" not in m["alarms"]
+    assert next(u for u in m["uavs"] if u["id"] == 2)["reached_goal"]
+    after = [
+        (t, v, mode)
+        for t, v, mode in zip(truth.t, truth.values, truth.modes, strict=True)
+        if t > killed_s + 1.0
+    ]
+    assert len(after) > 50
+    assert {mode for _, _, mode in after} == {"OFFBOARD"}  # GUIDED all along
+    values = np.asarray([v for _, v, _ in after])
+    stopped = np.flatnonzero(np.hypot(values[:, 3], values[:, 4]) < 0.2)
+    assert stopped.size and len(values) - stopped[0] > 30, values[:, 3:]
+    held = values[stopped[0] :]
+    assert np.ptp(held[:, 0]) < 1.0 and np.ptp(held[:, 1]) < 1.0
+    assert (held[:, 2] < -3.0).all()  # in the air: it holds, it does not land
+    traj = run.trajectory
+    states = traj.states()[:, traj.index(1)]
+    assert sum(str(s) == FC_PREFIX + "OFFBOARD" for s in states) > 50, set(states)
+    assert min_true_distance(traj) >= SAFETY_M
