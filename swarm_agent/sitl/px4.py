@@ -270,6 +270,9 @@ class MavlinkObserver:
 
         tel = TelemetryAsync(system)
         latest: dict[str, Any] = {}
+        # ArduPilot sends EXTENDED_SYS_STATE (in_air) in no stream: only when asked.
+        with contextlib.suppress(Exception):
+            await asyncio.wait_for(tel.set_rate_in_air(2.0), 2.0)
 
         loop = asyncio.get_running_loop()
         heard: dict[str, float] = {}
@@ -294,6 +297,8 @@ class MavlinkObserver:
                 # A dead PX4 sends nothing more: record no stale, frozen position for it.
                 if p is None or loop.time() - heard["position"] > STALE_POSITION_S:
                     continue
+                if float(p.latitude_deg) == 0.0 and float(p.longitude_deg) == 0.0:
+                    continue  # ArduPilot reports 0°, 0° until it has a position
                 n, e, d = self.origin.to_ned(
                     float(p.latitude_deg), float(p.longitude_deg), float(p.absolute_altitude_m)
                 )

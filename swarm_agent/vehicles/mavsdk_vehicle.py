@@ -372,8 +372,8 @@ class MavsdkVehicle:
 
     def _on_position(self, p: Any) -> None:
         lat, lon, alt = float(p.latitude_deg), float(p.longitude_deg), float(p.absolute_altitude_m)
-        if not all(math.isfinite(v) for v in (lat, lon, alt)):
-            return
+        if not all(math.isfinite(v) for v in (lat, lon, alt)) or (lat == 0.0 and lon == 0.0):
+            return  # ArduPilot reports 0°, 0° until it has a position
         s = self._state
         s.latitude_deg, s.longitude_deg, s.altitude_amsl_m = lat, lon, alt
         s.position_ned = self.origin.to_ned(lat, lon, alt)
