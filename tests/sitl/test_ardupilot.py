@@ -287,10 +287,13 @@ async def test_killed_arducopter_sends_its_agent_to_alarm(tmp_path: Path) -> Non
             )
 
         assert await h.wait_for(under_way, 60.0), h.states()
+        killed_s = asyncio.get_running_loop().time()
         h.kill_autopilot(1)
         assert await h.wait_for(lambda: h.states()[1] == "ALARM", 15.0), h.states()
         reason = h.slot(1).agent_track.alarm_reason or ""
         assert "link" in reason or "telemetry" in reason, reason
+        alarm_s = next(t for t, st in h.slot(1).agent_track.transitions if st == "ALARM")
+        print(f"\nALARM {alarm_s - killed_s:.2f} s after the kill: {reason}")
         run = await h.finish()
     m = run.metrics
     assert m["final_states"] == {"1": "ALARM", "2": "DONE"}
@@ -344,6 +347,12 @@ async def test_killed_agent_leaves_its_arducopter_holding_at_the_last_target(
     stopped = np.flatnonzero(np.hypot(values[:, 3], values[:, 4]) < 0.2)
     assert stopped.size and len(values) - stopped[0] > 30, values[:, 3:]
     held = values[stopped[0] :]
+    at_kill = np.asarray([v for t, v in zip(truth.t, truth.values, strict=True) if t <= killed_s])
+    print(
+        f"\nstopped {np.hypot(*(held[0, :2] - at_kill[-1, :2])):.2f} m beyond the kill point, "
+        f"held within {max(np.ptp(held[:, 0]), np.ptp(held[:, 1])):.2f} m for "
+        f"{after[-1][0] - after[stopped[0]][0]:.0f} s"
+    )
     assert np.ptp(held[:, 0]) < 1.0 and np.ptp(held[:, 1]) < 1.0
     assert (held[:, 2] < -3.0).all()  # in the air: it holds, it does not land
     traj = run.trajectory
