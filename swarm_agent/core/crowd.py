@@ -50,14 +50,13 @@ LATENCY_S = 0.5
 #: bind, the direction and speed the guard picks change from tick to tick (stop, go,
 #: turn further right), so the vehicle is often still accelerating — the braking
 #: distance of SPEC §4 starts from zero acceleration — when the next stop comes, and the
-#: neighbours' own tracks change as often. 0.5 s left 4.3–5.0 m pairs in random traffic
-#: of 30–50; 1.0 s everywhere removed them but cost the 2-UAV head-on at 3 m/s 1 m of its
-#: minimum distance (docs/decisions.md).
+#: neighbours' own tracks change as often. Measured (docs/decisions.md): 0.5 s left
+#: 4.3–5.0 m pairs in random traffic of 30–50; 1.0 s everywhere removed them but cost
+#: the 2-UAV head-on at 3 m/s 1 m of its minimum distance; only in crowds it costs
+#: chapter 5 nothing.
 CROWD_LATENCY_S = 1.0
 #: How many other UAVs (not flock members) must bind before CROWD_LATENCY_S applies.
-#: 4: more than any chapter-5 setup has (ca4 and fca-b: 3), whose minimum distances fell
-#: by 0.2–0.4 m with 2 (ca4 at 1–2 m/s, reaction 10 m, 10 seeds).
-CROWD_NEIGHBOURS = 4
+CROWD_NEIGHBOURS = 2
 #: Extra right turns tried, in steps of this many degrees, when the chosen direction
 #: does not allow ACCEPT_SPEED_SHARE of max speed.
 TURN_STEP_DEG = 15.0

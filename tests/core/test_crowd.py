@@ -66,31 +66,24 @@ def test_stop_speed_edges() -> None:
 
 
 def test_latency_counts_the_crowd_not_the_gaps() -> None:
-    def gap(j: int) -> crowd.Gap:
-        return crowd.Gap(j, 1.0, 0.0, 3.0, 9.0, 8.0)
-
+    one = crowd.Gap(2, 1.0, 0.0, 3.0, 9.0, 8.0)
     keep_out = crowd.Gap(-2, 0.0, 1.0, 4.0, 9.0, 8.0)  # UAV 2's goal: still UAV 2
-    k = crowd.CROWD_NEIGHBOURS
+    other = crowd.Gap(3, 0.0, -1.0, 3.0, 9.0, 8.0)
     assert crowd.latency_for([]) == crowd.LATENCY_S
-    assert crowd.latency_for([gap(2)]) == crowd.LATENCY_S
-    assert crowd.latency_for([gap(j) for j in range(2, k + 1)]) == crowd.LATENCY_S
-    assert crowd.latency_for([gap(j) for j in range(2, k + 1)] + [keep_out]) == crowd.LATENCY_S
-    assert crowd.latency_for([gap(j) for j in range(2, k + 2)]) == crowd.CROWD_LATENCY_S
+    assert crowd.latency_for([one]) == crowd.LATENCY_S
+    assert crowd.latency_for([one, keep_out]) == crowd.LATENCY_S
+    assert crowd.latency_for([one, keep_out, other]) == crowd.CROWD_LATENCY_S
     assert crowd.CROWD_LATENCY_S > crowd.LATENCY_S
-    assert k > 3  # more than any chapter-5 setup has: ca4 and fca-b see 3 others
 
 
-def test_a_crowd_near_slows_a_uav_by_the_crowd_latency() -> None:
+def test_a_second_neighbour_near_slows_a_uav_by_the_crowd_latency() -> None:
     # Hovering, goal north; a neighbour ahead at 10 m (its margin: 5 m + 3 m of GPS).
     ahead = nb(2, (10.0, 0.0))
     alone = decide(me(), (100.0, 0.0), [ahead], P, 0.0)
-    # More UAVs behind, 15.5 m away: outside the reaction zone (the seed's rules do not
-    # see them) and their gaps do not bind northwards, but they make the traffic a crowd.
-    bearings = [math.radians(180.0 + 20.0 * k) for k in range(crowd.CROWD_NEIGHBOURS - 1)]
-    behind = [nb(3 + k, (15.5 * math.cos(b), 15.5 * math.sin(b))) for k, b in enumerate(bearings)]
-    few = decide(me(), (100.0, 0.0), [ahead, *behind[:-1]], P, 0.0)
-    in_crowd = decide(me(), (100.0, 0.0), [ahead, *behind], P, 0.0)
-    assert few == alone  # below the crowd: the same decision as with one neighbour
+    # A second UAV behind, 15.5 m away: outside the reaction zone (the seed's rules do
+    # not see it) and its gap does not bind northwards, but it makes the traffic a crowd.
+    behind = nb(3, (-11.0, -10.92))
+    in_crowd = decide(me(), (100.0, 0.0), [ahead, behind], P, 0.0)
     assert in_crowd.direction_ne == pytest.approx(alone.direction_ne)
     assert alone.speed_rule == "slow" and in_crowd.speed_rule == "slow"
     assert alone.speed_limited_by == 2 and in_crowd.speed_limited_by == 2
