@@ -28,8 +28,6 @@ from swarm_agent.core.vec import EPS, rot_right
 
 __all__ = [
     "ACCEPT_SPEED_SHARE",
-    "CROWD_LATENCY_S",
-    "CROWD_NEIGHBOURS",
     "LATENCY_S",
     "MIN_SETPOINT_SPEED_MPS",
     "TURN_STEP_DEG",
@@ -38,7 +36,6 @@ __all__ = [
     "free_distance",
     "gaps",
     "guard",
-    "latency_for",
     "overrun",
     "stop_speed",
 ]
@@ -46,17 +43,6 @@ __all__ = [
 #: Time from the instant a position is measured to the vehicle acting on a new
 #: setpoint: GPS update (≈0.3 s, SPEC §8), one planner period and the setpoint stream.
 LATENCY_S = 0.5
-#: The latency counted in a crowd: when the gaps of at least CROWD_NEIGHBOURS other UAVs
-#: bind, the direction and speed the guard picks change from tick to tick (stop, go,
-#: turn further right), so the vehicle is often still accelerating — the braking
-#: distance of SPEC §4 starts from zero acceleration — when the next stop comes, and the
-#: neighbours' own tracks change as often. Measured (docs/decisions.md): 0.5 s left
-#: 4.3–5.0 m pairs in random traffic of 30–50; 1.0 s everywhere removed them but cost
-#: the 2-UAV head-on at 3 m/s 1 m of its minimum distance; only in crowds it costs
-#: chapter 5 nothing.
-CROWD_LATENCY_S = 1.0
-#: How many other UAVs (not flock members) must bind before CROWD_LATENCY_S applies.
-CROWD_NEIGHBOURS = 2
 #: Extra right turns tried, in steps of this many degrees, when the chosen direction
 #: does not allow ACCEPT_SPEED_SHARE of max speed.
 TURN_STEP_DEG = 15.0
@@ -228,18 +214,6 @@ def _keep_out(
     return Gap(-nb.id, dx / h, dy / h, allowed, d, margin)
 
 
-def latency_for(gs: Iterable[Gap]) -> float:
-    """The latency the guard counts with these gaps: :data:`CROWD_LATENCY_S` when they
-    belong to at least :data:`CROWD_NEIGHBOURS` other UAVs (a goal's keep-out gap,
-    id −j, counts as UAV j), else :data:`LATENCY_S`."""
-    ids: set[int] = set()
-    for g in gs:
-        ids.add(-g.id if g.id < 0 else g.id)
-        if len(ids) >= CROWD_NEIGHBOURS:
-            return CROWD_LATENCY_S
-    return LATENCY_S
-
-
 def free_distance(gs: Iterable[Gap], direction: Vec2) -> tuple[float, int | None]:
     """How far along ``direction`` before some gap is used up, and whose."""
     nx, ny = direction
@@ -336,18 +310,16 @@ def guard(
     params: BehaviourParams,
     velocity: Vec2 = (0.0, 0.0),
     forward: Vec2 | None = None,
-    latency_s: float = LATENCY_S,
 ) -> Guard:
     """Bound ``direction``'s speed and step by the gaps; turn further right if blocked.
 
     When the UAV's own ``velocity`` already closes on a gap faster than it could stop
     inside its share, the answer is to brake: step 0 (hold where it is), least speed.
     ``forward`` (a flock's goal direction, SPEC §5.5) rules out turns against it.
-    ``latency_s``: see :func:`latency_for`.
     """
     if not gs or (direction[0] == 0.0 and direction[1] == 0.0):
         return Guard(direction, speed_mps, step_m, None, 0.0, math.inf)
-    hit = overrun(gs, velocity, params, latency_s)
+    hit = overrun(gs, velocity, params)
     if hit is not None:
         # Braking now is what still stops it inside its share: brake, hold here.
         return Guard(direction, 0.0, 0.0, hit.id, 0.0, 0.0)
@@ -356,7 +328,7 @@ def guard(
     if accept > speed_mps:
         accept = speed_mps
     free0, who0 = free_distance(gs, direction)
-    v0 = min(speed_mps, stop_speed(free0, params, latency_s))
+    v0 = min(speed_mps, stop_speed(free0, params))
     best = Guard(direction, v0, min(step_m, free0), who0, 0.0, free0)
     if v0 >= accept:
         return best
@@ -367,7 +339,7 @@ def guard(
         if forward is not None and d[0] * forward[0] + d[1] * forward[1] < 0.0:
             break  # further right only turns further back
         free, who = free_distance(gs, d)
-        v = min(speed_mps, stop_speed(free, params, latency_s))
+        v = min(speed_mps, stop_speed(free, params))
         if v >= accept:
             return Guard(d, v, min(step_m, free), who, turn, free)
         if v > best.speed_mps + 1e-9:

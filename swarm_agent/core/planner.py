@@ -332,20 +332,14 @@ def decide(
     free = math.inf
     if others:
         hacc = own.gps_hacc_m if own.gps_hacc_m is not None else params.gps_hacc_m
-        # Gaps out to where they could bind at the crowd's latency; in no crowd, only
-        # those that can bind at the usual one (crowd.latency_for).
-        reach, crowd_reach = _reach_m(params)
         gs = crowd.gaps(
-            own.position_ne, own.down_m, hacc, others, params, crowd_reach, own.id, goal_ne
+            own.position_ne, own.down_m, hacc, others, params, _reach_m(params), own.id, goal_ne
         )
-        latency = crowd.latency_for(gs)
-        if latency < crowd.CROWD_LATENCY_S:
-            gs = [g for g in gs if g.allowed_m <= reach]
         if gs:
             g: crowd.Guard | None = None
             if not flocking and direction != f_goal and goal_distance <= final_radius(params):
                 # Final approach: straight in when the guard lets it (FINAL_APPROACH).
-                g = crowd.guard(f_goal, max_speed, step, gs, params, own.velocity_ne, None, latency)
+                g = crowd.guard(f_goal, max_speed, step, gs, params, own.velocity_ne)
                 accept = crowd.ACCEPT_SPEED_SHARE * max_speed
                 if g.extra_turn_deg == 0.0 and g.speed_mps >= accept and g.step_m > 0.0:
                     final = True
@@ -362,7 +356,6 @@ def decide(
                     params,
                     own.velocity_ne,
                     f_flock_goal if flocking else None,
-                    latency,
                 )
             free = g.free_m
             if g.speed_mps < speed or g.step_m < step or g.extra_turn_deg:
@@ -429,22 +422,17 @@ def final_radius(params: BehaviourParams) -> float:
     return FINAL_APPROACH_SHARE * params.reaction_distance_m
 
 
-def _reach_m(params: BehaviourParams) -> tuple[float, float]:
-    """How far ahead a gap can bind: the flight step, or stopping from max speed — with
-    the usual latency and with the crowd's (``crowd.latency_for``)."""
+def _reach_m(params: BehaviourParams) -> float:
+    """How far ahead a gap can bind: the flight step, or stopping from max speed."""
     return _reach(
         params.max_speed_mps, params.max_accel_mps2, params.jerk_mps3, params.planner_period_s
     )
 
 
 @lru_cache(maxsize=64)
-def _reach(vmax: float, accel: float, jerk: float, period_s: float) -> tuple[float, float]:
-    brake = braking_distance_m(vmax, accel, jerk)
-    step = brake + vmax * period_s
-    return (
-        max(brake + vmax * crowd.LATENCY_S, step),
-        max(brake + vmax * crowd.CROWD_LATENCY_S, step),
-    )
+def _reach(vmax: float, accel: float, jerk: float, period_s: float) -> float:
+    stop = braking_distance_m(vmax, accel, jerk) + vmax * crowd.LATENCY_S
+    return max(stop, braking_distance_m(vmax, accel, jerk) + vmax * period_s)
 
 
 def check_inputs(own: OwnState, goal_ne: Vec2) -> None:

@@ -13,7 +13,7 @@ from swarm_agent.core import crowd
 from swarm_agent.core.distances import braking_distance_m
 from swarm_agent.core.neighbours import NeighbourEstimate, OwnState
 from swarm_agent.core.params import BehaviourParams
-from swarm_agent.core.planner import _reach_m, decide
+from swarm_agent.core.planner import decide
 from swarm_agent.core.vec import Vec2
 
 P = BehaviourParams()  # 2 m/s, safety 5, reaction 10, GPS 1σ 1 m
@@ -63,33 +63,6 @@ def test_stop_speed_edges() -> None:
     assert crowd.stop_speed(math.inf, P) == math.inf
     speeds = [crowd.stop_speed(d / 10, P) for d in range(1, 100)]
     assert speeds == sorted(speeds)
-
-
-def test_latency_counts_the_crowd_not_the_gaps() -> None:
-    one = crowd.Gap(2, 1.0, 0.0, 3.0, 9.0, 8.0)
-    keep_out = crowd.Gap(-2, 0.0, 1.0, 4.0, 9.0, 8.0)  # UAV 2's goal: still UAV 2
-    other = crowd.Gap(3, 0.0, -1.0, 3.0, 9.0, 8.0)
-    assert crowd.latency_for([]) == crowd.LATENCY_S
-    assert crowd.latency_for([one]) == crowd.LATENCY_S
-    assert crowd.latency_for([one, keep_out]) == crowd.LATENCY_S
-    assert crowd.latency_for([one, keep_out, other]) == crowd.CROWD_LATENCY_S
-    assert crowd.CROWD_LATENCY_S > crowd.LATENCY_S
-
-
-def test_a_second_neighbour_near_slows_a_uav_by_the_crowd_latency() -> None:
-    # Hovering, goal north; a neighbour ahead at 10 m (its margin: 5 m + 3 m of GPS).
-    ahead = nb(2, (10.0, 0.0))
-    alone = decide(me(), (100.0, 0.0), [ahead], P, 0.0)
-    # A second UAV behind, 15.5 m away: outside the reaction zone (the seed's rules do
-    # not see it) and its gap does not bind northwards, but it makes the traffic a crowd.
-    behind = nb(3, (-11.0, -10.92))
-    in_crowd = decide(me(), (100.0, 0.0), [ahead, behind], P, 0.0)
-    assert in_crowd.direction_ne == pytest.approx(alone.direction_ne)
-    assert alone.speed_rule == "slow" and in_crowd.speed_rule == "slow"
-    assert alone.speed_limited_by == 2 and in_crowd.speed_limited_by == 2
-    assert in_crowd.speed_mps < alone.speed_mps
-    for d, latency in ((alone, crowd.LATENCY_S), (in_crowd, crowd.CROWD_LATENCY_S)):
-        assert d.speed_mps == pytest.approx(crowd.stop_speed(d.free_m, P, latency), rel=1e-9)
 
 
 def test_no_neighbour_near_leaves_the_seed_decision_alone() -> None:
@@ -241,11 +214,6 @@ def test_braking_distance_never_exceeds_the_free_gap(
     others = [n for n in nbs if own.flock == 0 or n.flock != own.flock]
     hacc = own.gps_hacc_m if own.gps_hacc_m is not None else params.gps_hacc_m
     gs = crowd.gaps(own.position_ne, None, hacc, others, params, math.inf, own.id, goal)
-    # The latency the planner counted: the crowd's when CROWD_NEIGHBOURS or more other UAVs bind.
-    binding = crowd.gaps(
-        own.position_ne, None, hacc, others, params, _reach_m(params)[1], own.id, goal
-    )
-    latency = crowd.latency_for(binding)
     stop = braking_distance_m(d.speed_mps, params.max_accel_mps2, params.jerk_mps3)
     for g in gs:
         c = d.direction_ne[0] * g.ux + d.direction_ne[1] * g.uy
@@ -257,6 +225,6 @@ def test_braking_distance_never_exceeds_the_free_gap(
         # ...and the speed lets it stop inside it (the stop case sends the least speed
         # with the waypoint where it is: braking to hold).
         if d.speed_rule != "stop":
-            assert c * (stop + d.speed_mps * latency) <= free + 1e-6
+            assert c * (stop + d.speed_mps * crowd.LATENCY_S) <= free + 1e-6
         else:
             assert d.flight_step_m == 0.0
