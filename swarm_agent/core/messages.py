@@ -212,6 +212,9 @@ class Service:
 
 Message = Flocam | Service
 
+#: Sender id the base station uses (UAV ids start at 1).
+BASE_STATION_ID = 0
+
 
 @dataclass(frozen=True, slots=True)
 class Rejected:

@@ -15,8 +15,8 @@ from swarm_agent.core import messages as msg
 from swarm_agent.core.mission import MissionState
 from swarm_agent.radios.base import Radio
 
-#: Sender id the base station uses (UAV ids start at 1).
-BASE_STATION_ID = 0
+BASE_STATION_ID = msg.BASE_STATION_ID
+"""Sender id the base station uses (``core.messages``)."""
 #: How many times agents may relay a command (the signed hop limit; 0: not relayed).
 DEFAULT_HOP_LIMIT = 8
 
