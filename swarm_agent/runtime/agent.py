@@ -4,9 +4,10 @@ Named coroutines: ``mission`` (the sequencer: connect, arm, take off, offboard,
 land), ``telemetry``, ``broadcast``, ``receive``, ``expiry``, ``planner``,
 ``setpoints`` and ``supervisor``. Every coroutine but the sequencer runs under a
 guard: if it raises, the mission goes to ALARM with the reason and the sequencer
-lands the UAV where it is. Time comes from the running loop only, wall-clock
-timestamps (logs, the wire) from the injected ``wall`` callable, so the simulator
-runs this code unchanged in virtual time.
+lands the UAV where it is. The decisions are ``core.agent_core.AgentCore``'s; this
+adapter runs the tasks and sleeps, calls the vehicle and the radio and writes the log.
+Time comes from the running loop only, wall-clock timestamps (logs, the wire) from the
+injected ``wall`` callable, so the simulator runs this code unchanged in virtual time.
 """
 
 from __future__ import annotations
@@ -17,36 +18,23 @@ import math
 import random
 import time
 from collections.abc import Awaitable, Callable, Coroutine
-from dataclasses import dataclass, field, replace
-from functools import partial
+from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
 from swarm_agent.core import messages as msg
-from swarm_agent.core.agent_rules import (
-    ClockCheck,
-    alarm_action,
-    command_event,
-    reported_kinematics,
-    vehicle_check,
+from swarm_agent.core.agent_core import (
+    SILENT_GROWTH_SHARE,
+    SILENT_HOLD_PERIODS,
+    WIDEN_BY_ACCURACY,
+    AgentCore,
+    Ending,
 )
-from swarm_agent.core.distances import braking_distance_m
-from swarm_agent.core.feedforward import feedforward_ne
-from swarm_agent.core.goal_block import GoalBlock, GoalBlockWatch
-from swarm_agent.core.lead import planning_lead_s, predicted_own
-from swarm_agent.core.mission import (
-    AIRBORNE_STATES,
-    Mission,
-    MissionEvent,
-    MissionState,
-    alarm_cause,
-)
+from swarm_agent.core.goal_block import GoalBlockWatch
+from swarm_agent.core.mission import AIRBORNE_STATES, Mission, MissionEvent, MissionState
 from swarm_agent.core.mode_watch import ModeWatch
-from swarm_agent.core.neighbour_table import NeighbourTable, neighbour_state_from_flocam
-from swarm_agent.core.neighbours import Vec3
+from swarm_agent.core.neighbour_table import NeighbourTable
 from swarm_agent.core.planner import Decision
-from swarm_agent.core.planners import plan
 from swarm_agent.radios.base import Radio, RadioError
-from swarm_agent.runtime.base_station import BASE_STATION_ID
 from swarm_agent.runtime.config import AgentConfig
 from swarm_agent.runtime.logs import AgentLog, JsonlSink
 from swarm_agent.runtime.netguard import RejectionSummary, install_frame_filter
@@ -56,22 +44,17 @@ from swarm_agent.vehicles.base import Telemetry, Vehicle, VehicleError
 T = TypeVar("T")
 
 
-#: How often the supervisor looks at the clock check, s (the other checks: every tick).
-CLOCK_CHECK_PERIOD_S = 1.0
 #: The supervisor's tick, s.
 SUPERVISOR_PERIOD_S = 0.1
-#: A flight-controller silence longer than this, ridden out within the grace, is logged
-#: as a link gap when the link comes back, s (telemetry normally arrives at 10 Hz).
-LINK_GAP_LOG_S = 0.3
-#: A neighbour that falls silent while in the air is kept (dead-reckoned, widened) this
-#: many comm periods after its last message, instead of the ttl (SPEC: 3 periods).
-SILENT_HOLD_PERIODS = 10.0
-#: How fast a silent neighbour's uncertainty grows, as a share of this UAV's max speed
-#: per second of silence beyond one comm period (``NeighbourTable.estimates``).
-SILENT_GROWTH_SHARE = 0.5
-#: Whether a neighbour reporting a worse GPS accuracy than this UAV's nominal one (a UAV
-#: in ALARM reports how far it may have drifted) is widened by the difference.
-WIDEN_BY_ACCURACY = True
+
+__all__ = [
+    "SILENT_GROWTH_SHARE",
+    "SILENT_HOLD_PERIODS",
+    "SUPERVISOR_PERIOD_S",
+    "WIDEN_BY_ACCURACY",
+    "Agent",
+    "AgentResult",
+]
 
 
 class _Alarm(Exception):
@@ -116,9 +99,7 @@ class Agent:
         self.radio = radio
         self.keyring = keyring
         self.wall = wall
-        self.mission = Mission(goals=config.goals_ne)
-        self.table = NeighbourTable()
-        self.verifier = msg.FrameVerifier(keyring)
+        self.core: AgentCore[Telemetry] = AgentCore(config, keyring)
         self.rejections = RejectionSummary(self.verifier, radio.stats, 0.0)
         """Refused frames, summed up once a second (never one log line each)."""
         # Relay delays; seeded again with the wall clock in ``run`` (reproducible in the
@@ -128,47 +109,67 @@ class Agent:
             random.Random(config.uav_id),
             on_error=lambda e: self.log.warning("relay_send_failed", error=e),
         )
-        self.telem: Telemetry | None = None
-        self.decision: Decision | None = None
-        self.setpoint_ned: Vec3 | None = None
-        self.setpoint_speed_mps: float = config.params.max_speed_mps
-        self.setpoint_ff_ne: tuple[float, float] = (0.0, 0.0)
-        """Velocity feed-forward sent with the setpoint (``core.feedforward``)."""
-        self._next_setpoint_s: float | None = None
-        """When ``_setpoints`` sends next (its clock); the planner's lead time ends there."""
         self._streaming = asyncio.Event()
-        self.counters: dict[str, int] = {}
-        self.peer_clock_rejected = 0
         self._shutdown_requested = False
-        p = config.params
-        # How far the UAV can be from its last report once we lost it: the autopilot flies
-        # on for up to a second (offboard-loss timeout), then brakes.
-        self._drift_bound_m = p.max_speed_mps * 1.0 + braking_distance_m(
-            p.max_speed_mps, p.max_accel_mps2, p.jerk_mps3
-        )
-        """Authenticated frames of other UAVs refused as stale/future (the clock check)."""
         self._changed: asyncio.Event | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
-        self._msg_id = {"flocam": 0, "service": 0}
         self._log_arg = log
         self.log: AgentLog = log or AgentLog(
             config.uav_id, self._state_name, self._now_or_zero, wall, None
         )
         self._tg_tasks: list[asyncio.Task[None]] = []
-        self._offboard_on = False
-        self.mode_watch = ModeWatch("OFFBOARD")
-        self._last_ts: float | None = None
-        self.goal_watch = GoalBlockWatch(
-            config.safety.goal_blocked_s,
-            p.safety_distance_m,
-            watch_within_m=p.safety_distance_m + p.reaction_distance_m,
-        )
-        self.goal_blocked_s: float | None = None
-        self._hold_ne: tuple[float, float] | None = None
-        # The current goal and its geodetic position (the wire carries the latter).
-        self._goal_geodetic: tuple[tuple[float, float], tuple[float, float, float]] | None = None
+
+    # ------------------------------------------------------- the core's state
+    @property
+    def mission(self) -> Mission:
+        return self.core.mission
+
+    @property
+    def table(self) -> NeighbourTable:
+        return self.core.table
+
+    @property
+    def verifier(self) -> msg.FrameVerifier:
+        return self.core.verifier
+
+    @property
+    def telem(self) -> Telemetry | None:
+        return self.core.telem
+
+    @property
+    def decision(self) -> Decision | None:
+        return self.core.decision
+
+    @property
+    def counters(self) -> dict[str, int]:
+        return self.core.counters
+
+    @property
+    def mode_watch(self) -> ModeWatch:
+        return self.core.mode_watch
+
+    @property
+    def goal_watch(self) -> GoalBlockWatch:
+        return self.core.goal_watch
+
+    @property
+    def goal_blocked_s(self) -> float | None:
+        """Loop time the goal was first found blocked (another UAV hovering on it)."""
+        return self.core.goal_blocked_s
 
     # ----------------------------------------------------------------- helpers
+    def _flush(self) -> None:
+        """Write the core's log notes and wake the waiters of a state change."""
+        for n in self.core.notes_to_log():
+            # ``state``: the mission state when the note was made (a command is logged in
+            # the state it found), in the record's own ``state`` place.
+            getattr(self.log, n.level)(n.event, state=n.state, **n.fields)
+            if n.sync:
+                self.log.sync()
+        if self.core.state_changed():
+            assert self._changed is not None
+            self._changed.set()
+
     @property
     def streaming(self) -> bool:
         """Whether the setpoint stream is on (``_setpoints`` sleeps on it otherwise)."""
@@ -192,28 +193,12 @@ class Agent:
         return self._loop.time()
 
     def count(self, key: str, n: int = 1) -> None:
-        self.counters[key] = self.counters.get(key, 0) + n
+        self.core.count(key, n)
 
     def event(self, ev: MissionEvent, reason: str = "") -> None:
         """Feed an event to the mission state machine; log and signal a transition."""
-        tr = self.mission.handle(ev, self.now(), reason)
-        if tr is None:
-            return
-        fields: dict[str, Any] = {
-            "old": tr.old.name,
-            "new": tr.new.name,
-            "cause": tr.event.name,
-            "reason": tr.reason,
-            "mission_time_s": round(self.mission.mission_time_s(self.now()), 3),
-            "goal_index": self.mission.goal_index,
-        }
-        if tr.new is MissionState.ALARM:
-            self.log.error("alarm", **fields)
-            self.log.sync()
-        else:
-            self.log.info("state", **fields)
-        assert self._changed is not None
-        self._changed.set()
+        self.core.handle(ev, self.now(), reason)
+        self._flush()
 
     def alarm(self, reason: str) -> None:
         self.event(MissionEvent.FAULT, reason)
@@ -277,6 +262,8 @@ class Agent:
                 sink,
                 console=self.cfg.logging.console,
             )
+        # Building a decision record costs a dict a tick: only when it goes to a file.
+        self.core.log_decisions = self.cfg.logging.log_decisions and self.log.sink is not None
         self.log.info(
             "agent_start",
             flock=self.cfg.flock,
@@ -329,10 +316,10 @@ class Agent:
             "send_failures": st.send_failures,
             "radio_dropped": dict(st.dropped_by_reason),
             "kernel_dropped": st.kernel_dropped,
-            "rejected": dict(self.verifier.counts),
-            "neighbour_duplicates": self.table.duplicates,
+            "rejected": dict(self.core.verifier.counts),
+            "neighbour_duplicates": self.core.table.duplicates,
             "relayed": self.relay.relayed,
-            "accepted": dict(self.counters),
+            "accepted": dict(self.core.counters),
         }
 
     def _spawn(
@@ -386,64 +373,54 @@ class Agent:
             await self._begin_offboard()
             state = await self._wait_state(lambda s: s is not S.FLYING)
             self.streaming = False
-            self._offboard_on = False
-            self.mode_watch.stop()
+            self.core.offboard_stopped()
             if state is S.AT_START:  # STOP: hold here until START again
                 await self._step(self.vehicle.hold(), cfg.safety.command_timeout_s)
                 continue
             return
 
     async def _begin_offboard(self) -> None:
-        t = self._require_telem()
-        self.setpoint_ned = (t.position_ned[0], t.position_ned[1], -self.params.altitude_m)
-        self.setpoint_speed_mps = self.params.max_speed_mps
-        self.setpoint_ff_ne = (0.0, 0.0)
+        self._require_telem()
+        self.core.hover_here()
         self.streaming = True
         # PX4 accepts offboard only after setpoints have been streaming for a while.
         await asyncio.sleep(self.cfg.offboard_warmup_s)
         await self._step(self.vehicle.start_offboard(), self.cfg.safety.command_timeout_s)
-        self.mission.restart_clock(self.now())
-        self._offboard_on = True
         # Acknowledged; the mode shows with the next heartbeats (core/mode_watch.py).
-        self.mode_watch.start(self.now())
+        self.core.offboard_started(self.now())
         self.log.info(
             "offboard",
-            setpoint=list(self.setpoint_ned),
-            mode_grace_s=round(self.mode_watch.grace_s, 3),
+            setpoint=list(self.core.setpoint.position_ned) if self.core.setpoint else None,
+            mode_grace_s=round(self.core.mode_watch.grace_s, 3),
         )
 
     async def _land_and_finish(self) -> None:
-        S = MissionState
+        S, E = MissionState, Ending
         self.streaming = False
-        self._offboard_on = False
-        self.mode_watch.stop()
-        airborne = self.telem is not None and self.telem.in_air
-        if self.mission.state is S.ALARM:
-            action = alarm_action(self.mission.alarm_reason, self.cfg.safety)
-            if airborne:
-                try:
-                    if action == "hold":
-                        await asyncio.wait_for(self.vehicle.hold(), 5.0)
-                    else:
-                        await asyncio.wait_for(
-                            self.vehicle.land(), self.cfg.safety.command_timeout_s
-                        )
-                        self.event(MissionEvent.LANDED)
-                        self.log.info("landed")
-                except Exception as exc:
-                    self.log.error("error", task="alarm_landing", error=repr(exc))
+        self.core.offboard_stopped()
+        ending = self.core.ending()
+        if ending in (E.ALARM_HOLD, E.ALARM_LAND, E.ALARM_GROUND):
+            try:
+                if ending is E.ALARM_HOLD:
+                    await asyncio.wait_for(self.vehicle.hold(), 5.0)
+                elif ending is E.ALARM_LAND:
+                    await asyncio.wait_for(self.vehicle.land(), self.cfg.safety.command_timeout_s)
+                    self.event(MissionEvent.LANDED)
+                    self.log.info("landed")
+            except Exception as exc:
+                self.log.error("error", task="alarm_landing", error=repr(exc))
             with contextlib.suppress(Exception):
                 await asyncio.wait_for(self.vehicle.disarm(), 5.0)
             self.log.sync()
             await self._alarm_beacon()
             return
-        if self.mission.state is S.AT_GOAL and not self.cfg.land_at_end:
+        if ending is E.HOLD:
             await self.vehicle.hold()
             return
-        if self.mission.state in (S.AT_GOAL, S.LANDING, S.AT_START, S.FLYING, S.PREPARING):
+        if ending in (E.LAND, E.GROUND):
             if self.mission.state is not S.AT_GOAL:
                 self.event(MissionEvent.LAND, "shutdown")
-            if airborne or self.mission.state is S.LANDING:
+            if ending is E.LAND:
                 await asyncio.wait_for(self.vehicle.land(), self.cfg.safety.command_timeout_s)
             with contextlib.suppress(VehicleError):
                 await self.vehicle.disarm()
@@ -454,25 +431,21 @@ class Agent:
         """Tell the neighbours this UAV is DONE (on the ground), so that they drop it at
         once instead of holding a silent, possibly airborne neighbour and keeping clear
         of its goal (the crowd guard's right of way at shared goals)."""
-        t = self.telem
-        if t is None or self.mission.state is not MissionState.DONE:
+        m = self.core.farewell(self.now(), self.wall())
+        if m is None:
             return
         with contextlib.suppress(RadioError, ValueError):
-            await self.radio.send(msg.encode(self._flocam(t), self.keyring))
+            await self.radio.send(msg.encode(m, self.keyring))
 
     async def _alarm_beacon(self) -> None:
         """After an ALARM the UAV may still be in the air (a lost link with an autopilot
         that holds): keep broadcasting its last known state — with a growing uncertainty,
-        see ``_flocam`` — and receiving, for as long as it is known airborne (until fresh
-        telemetry shows it on the ground, the agent is shut down, or ``alarm_beacon_s``),
-        so others can avoid it."""
+        see ``core.agent_rules.reported_kinematics`` — and receiving, for as long as it is
+        known airborne (until fresh telemetry shows it on the ground, the agent is shut
+        down, or ``alarm_beacon_s``), so others can avoid it."""
         loop_deadline = self.now() + self.cfg.safety.alarm_beacon_s
         while self.now() < loop_deadline and not self._shutdown_requested:
-            t = self.telem
-            if t is None:
-                return
-            fresh = self.now() - t.time_s <= self.cfg.safety.telemetry_stale_s and t.link_ok
-            if fresh and not t.in_air:
+            if not self.core.beacon_needed(self.now()):
                 return
             await asyncio.sleep(self.params.comm_period_s / 2)
         self.log.warning("alarm_beacon_ended", after_s=self.cfg.safety.alarm_beacon_s)
@@ -487,9 +460,8 @@ class Agent:
         period = 1.0 / self.cfg.logging.telemetry_hz
         last_log = -math.inf
         async for t in self.vehicle.telemetry():
-            self.telem = t
-            self.mode_watch.report(t.flight_mode, t.mode_report_s)
             now = self.now()
+            self.core.on_telemetry(t, now)
             if now - last_log >= period and self.log.sink is not None:
                 last_log = now
                 self.log.debug(
@@ -507,55 +479,15 @@ class Agent:
             raise VehicleError("telemetry stream ended")
 
     async def _broadcast(self) -> None:
-        S = MissionState
         while True:
-            t = self.telem
-            if t is not None and self.mission.state not in (S.DONE, S.IDLE):
-                frame = msg.encode(self._flocam(t), self.keyring)
+            m = self.core.flocam(self.now(), self.wall()) if self.core.broadcasting else None
+            if m is not None:
                 try:
-                    await self.radio.send(frame)
+                    await self.radio.send(msg.encode(m, self.keyring))
                 except RadioError as exc:
                     self.count("send_error")
                     self.log.warning("radio_send_failed", error=str(exc))
             await asyncio.sleep(self.params.comm_period_s)
-
-    def _next_id(self, kind: str) -> int:
-        if self._msg_id[kind] == 0:
-            # Start from the wall clock so a restarted agent's ids keep increasing.
-            self._msg_id[kind] = int(self.wall() * 10) & 0xFFFFFFFF
-        self._msg_id[kind] = (self._msg_id[kind] + 1) & 0xFFFFFFFF
-        return self._msg_id[kind]
-
-    def _flocam(self, t: Telemetry) -> msg.Flocam:
-        goal = self.mission.current_goal
-        if self._goal_geodetic is None or self._goal_geodetic[0] != goal:
-            geo = self.cfg.origin.to_geodetic(goal[0], goal[1], -self.params.altitude_m)
-            self._goal_geodetic = (goal, geo)
-        glat, glon, _ = self._goal_geodetic[1]
-        self._last_ts = msg.next_timestamp(self._last_ts, self.wall())
-        k = reported_kinematics(
-            t, self.now(), self.cfg.safety.telemetry_stale_s, self._drift_bound_m
-        )
-        return msg.Flocam(
-            sender_id=self.cfg.uav_id,
-            message_id=self._next_id("flocam"),
-            timestamp_s=self._last_ts,
-            lat_deg=t.latitude_deg,
-            lon_deg=t.longitude_deg,
-            alt_amsl_m=t.altitude_amsl_m,
-            velocity_ned=k.velocity_ned,
-            accel_ned=k.accel_ned,
-            goal_lat_deg=glat,
-            goal_lon_deg=glon,
-            flock=self.cfg.flock,
-            gps_hacc_m=k.gps_hacc_m,
-            mission_state=int(self.mission.state),
-            alarm_cause=(
-                int(alarm_cause(self.mission.alarm_reason))
-                if self.mission.state is MissionState.ALARM
-                else 0
-            ),
-        )
 
     async def _receive(self) -> None:
         async for frame in self.radio.frames():
@@ -563,47 +495,19 @@ class Agent:
 
     def _on_frame(self, frame: bytes) -> None:
         now = self.now()
-        try:
-            m = self.verifier.accept(frame, self.wall())
-        except Exception as exc:  # the verifier must not raise; never let it kill the loop
-            self.count("verifier_error")
-            self.log.error("error", task="receive", error=repr(exc))
-            return
+        m = self.core.on_frame(frame, now, self.wall())
         if isinstance(m, msg.Rejected):
             self.rejections.note(m)
-            if m.reason in ("stale", "future") and m.sender_id not in (
-                None,
-                BASE_STATION_ID,
-                self.cfg.uav_id,
-            ):
-                self.peer_clock_rejected += 1  # an authenticated UAV we cannot use
-            return
-        if isinstance(m, msg.Flocam):
-            if m.sender_id == self.cfg.uav_id:
-                self.count("own_id")
-                return
-            st = neighbour_state_from_flocam(m, self.cfg.origin, now, self.wall())
-            if self.table.update(st, now):
-                self.count("flocam")
         elif isinstance(m, msg.Service):
             self.relay.offer(frame, m)  # accepted, so authentic and new: pass it on once
-            ev = command_event(m, self.cfg.uav_id)
-            if ev is None:
-                return
-            self.count("service")
-            self.log.info("command", command=m.command.name, sender=m.sender_id)
-            self.event(ev, f"{m.command.name} from {m.sender_id}")
+            self.core.on_command(m, now)
+        self._flush()
 
     async def _expiry(self) -> None:
         while True:
             await asyncio.sleep(self.params.comm_period_s / 2)
-            gone = self.table.expire(
-                self.now(),
-                self.params.ttl_s,
-                hold_s=SILENT_HOLD_PERIODS * self.params.comm_period_s,
-            )
-            if gone:
-                self.log.info("neighbours_expired", ids=gone)
+            self.core.expire(self.now())
+            self._flush()
 
     async def _planner(self) -> None:
         S = MissionState
@@ -621,78 +525,9 @@ class Agent:
             self._plan_once()
 
     def _plan_once(self) -> None:
-        t = self._require_telem()
-        now = self.now()
-        # Plan from where the UAV will be when this decision reaches the autopilot: the
-        # telemetry's age plus the wait for the next setpoint (core/lead.py).
-        lead = planning_lead_s(t.time_s, now, self._next_setpoint_s, 1.0 / self.cfg.setpoint_hz)
-        own = predicted_own(
-            self.cfg.uav_id,
-            (t.position_ned[0], t.position_ned[1]),
-            (t.velocity_ned[0], t.velocity_ned[1]),
-            self.cfg.flock,
-            lead,
-        )
-        own = replace(own, gps_hacc_m=t.gps_hacc_m, down_m=t.position_ned[2])
-        estimates = self.table.estimates(
-            own,
-            now,
-            self.params.comm_period_s,
-            nominal_hacc_m=self.params.gps_hacc_m if WIDEN_BY_ACCURACY else None,
-            silent_growth_mps=SILENT_GROWTH_SHARE * self.params.max_speed_mps,
-        )
-        goal = self.mission.current_goal
-        d = plan(own, goal, estimates, self.params, now)
-        block = self.goal_watch.update(
-            now, goal, self.cfg.flock, estimates, d.arrived, d.goal_distance_m
-        )
-        if block is not None:
-            self._on_goal_block(block, own.position_ne)
-            if self.mission.state is not MissionState.FLYING:
-                return
-        if self._hold_ne is not None:
-            # Goal blocked: hover here, as the UAV on the goal does (others avoid both).
-            d = replace(d, waypoint_ne=self._hold_ne, arrived=False)
-        self.decision = d
-        if self.cfg.logging.log_decisions and self.log.sink is not None:
-            self.log.debug("decision", **d.to_log_dict())
-        if d.arrived:
-            self.setpoint_ff_ne = (0.0, 0.0)  # hover at the last waypoint meanwhile
-            # The next tick plans towards the next goal, if there is one.
-            self.event(MissionEvent.GOAL_REACHED, f"goal {self.mission.goal_index + 1}")
-            return
-        self.setpoint_ned = (d.waypoint_ne[0], d.waypoint_ne[1], -self.params.altitude_m)
-        self.setpoint_speed_mps = d.speed_mps
-        p = self.params
-        self.setpoint_ff_ne = feedforward_ne(
-            (d.waypoint_ne[0] - own.position_ne[0], d.waypoint_ne[1] - own.position_ne[1]),
-            d.speed_mps,
-            p.max_accel_mps2,
-            p.jerk_mps3,
-            p.planner_period_s,
-        )
-
-    def _on_goal_block(self, block: GoalBlock, position_ne: tuple[float, float]) -> None:
-        action = self.cfg.safety.goal_blocked_action
-        if block.kind == "cleared":
-            self._hold_ne = None
-            self.log.info("goal_unblocked", blocker=block.blocker_id)
-            return
-        self.count("goal_blocked")
-        if self.goal_blocked_s is None:
-            self.goal_blocked_s = self.now()
-        self.log.warning(
-            "goal_blocked",
-            blocker=block.blocker_id,
-            blocker_distance_m=round(block.blocker_distance_m or 0.0, 2),
-            occupied_s=round(block.occupied_s, 2),
-            goal=list(self.mission.current_goal),
-            action=action,
-        )
-        if action == "land":
-            self.event(MissionEvent.LAND, f"goal blocked by uav {block.blocker_id}")
-        else:
-            self._hold_ne = position_ne
+        self._require_telem()
+        self.core.plan(self.now())
+        self._flush()
 
     async def _setpoints(self) -> None:
         period = 1.0 / self.cfg.setpoint_hz
@@ -704,11 +539,10 @@ class Agent:
                 await self._next_tick(start, period)
                 if not self.streaming:
                     continue
-            if self.setpoint_ned is not None:
-                await self.vehicle.set_position_setpoint(
-                    self.setpoint_ned, self.setpoint_speed_mps, self.setpoint_ff_ne
-                )
-            self._next_setpoint_s = self.now() + period
+            sp = self.core.setpoint
+            if sp is not None:
+                await self.vehicle.set_position_setpoint(sp.position_ned, sp.speed_mps, sp.ff_ne)
+            self.core.next_setpoint_at(self.now() + period)
             await asyncio.sleep(period)
 
     async def _next_tick(self, start: float, period: float) -> None:
@@ -718,48 +552,13 @@ class Agent:
         await asyncio.sleep(start + math.ceil((now - start) / period) * period - now)
 
     async def _supervisor(self) -> None:
-        S, lim = MissionState, self.cfg.safety
-        clock_check = ClockCheck()
-        next_clock_check = -math.inf
-        gap_s = 0.0  # the longest silence of the flight controller in the current gap
         while True:
             await asyncio.sleep(SUPERVISOR_PERIOD_S)
-            refused = self.rejections.summary(self.now())
+            now = self.now()
+            refused = self.rejections.summary(now)
             if refused is not None:
                 self.log.info("frames_rejected", **refused)
-            state = self.mission.state
-            if state in (S.ALARM, S.DONE, S.IDLE):
-                continue
-            if not self.radio.healthy:
-                self.alarm("radio unhealthy")
-                continue
-            now = self.now()
-            if now >= next_clock_check:
-                # A wrong clock is a standing condition judged over seconds: once a
-                # second is soon enough, and the window stays a few samples long.
-                next_clock_check = now + CLOCK_CHECK_PERIOD_S
-                clock = clock_check.check(
-                    now, self.peer_clock_rejected, self.counters.get("flocam", 0)
-                )
-                if clock is not None:
-                    self.alarm(clock)
-                    continue
-            t = self.telem
-            if t is None:
-                continue
-            silent = t.link_silent_s + (now - t.time_s)
-            if silent > LINK_GAP_LOG_S:
-                gap_s = max(gap_s, silent)
-            elif gap_s:
-                self.count("link_gaps")
-                self.log.warning("vehicle_link_gap", gap_s=round(gap_s, 3), resumed=True)
-                gap_s = 0.0
-            reason = vehicle_check(
-                state,
-                t,
-                now,
-                lim,
-                partial(self.mode_watch.check, now) if self._offboard_on else None,
-            )
+            reason = self.core.check(now, self.radio.healthy)
+            self._flush()
             if reason is not None:
                 self.alarm(reason)

@@ -89,7 +89,10 @@ def test_the_beacon_accuracy_grows_while_the_flight_controller_is_silent() -> No
                 "OFFBOARD",
                 link_ok,
             )
-            out.append(agent._flocam(t).gps_hacc_m)
+            agent.core.on_telemetry(t, loop.time())
+            m = agent.core.flocam(loop.time(), agent.wall())
+            assert m is not None
+            out.append(m.gps_hacc_m)
         return out
 
     fresh, lost, later = run_virtual(accuracies())
