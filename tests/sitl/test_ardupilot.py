@@ -265,7 +265,8 @@ async def test_ca2_on_two_arducopters_reaches_the_goals_turning_right(tmp_path: 
     assert east2.min() < -1.0 and east2.max() < 1.0
     # The autopilot itself reported its flight (GUIDED shows as OFFBOARD in MAVSDK).
     truth = [json.loads(x) for x in (tmp_path / "truth" / "uav1.jsonl").read_text().splitlines()]
-    assert any(r["mode"] == "OFFBOARD" and r["down_m"] < -3.0 for r in truth)
+    states = [r for r in truth if r.get("kind") == "state"]  # beside statustext records
+    assert any(r["mode"] == "OFFBOARD" and r["down_m"] < -3.0 for r in states)
 
 
 @pytest.mark.sitl
