@@ -360,3 +360,49 @@ async def test_killed_agent_leaves_its_arducopter_holding_at_the_last_target(
     states = traj.states()[:, traj.index(1)]
     assert sum(str(s) == FC_PREFIX + "OFFBOARD" for s in states) > 50, set(states)
     assert min_true_distance(traj) >= SAFETY_M
+
+
+@pytest.mark.sitl
+@pytest.mark.ardupilot
+@needs_build
+async def test_killed_agent_with_the_gcs_failsafe_leaves_guided(tmp_path: Path) -> None:
+    """The alternative to the hold: ArduCopter's GCS failsafe on the agent's heartbeat
+    (FS_GCS_ENABLE=7 brake or land, FS_GCS_TIMEOUT=2, MAV_GCS_SYSID=1: MAVSDK's companion
+    system id). When the agent dies the vehicle leaves GUIDED and stops."""
+    loop = asyncio.get_running_loop()
+    gcs = {"FS_GCS_ENABLE": 7.0, "FS_GCS_TIMEOUT": 2.0, "MAV_GCS_SYSID": 1.0}
+    async with harness(tmp_path, **gcs) as h:
+        await h.launch()
+        await h.start_mission()
+
+        def passed() -> bool:
+            p1, p2 = h.position(1), h.position(2)
+            return p1 is not None and p2 is not None and p1[0] - p2[0] > 10.0 and flying(h, 1)
+
+        assert await h.wait_for(passed, 60.0), h.states()
+        killed_s = loop.time()
+        h.kill_agent(1)
+        truth = h.slot(1).truth
+        assert await h.wait_for(lambda: bool(truth.t) and truth.t[-1] > killed_s + 10.0, 30.0)
+        run = await h.finish()
+    m = run.metrics
+    assert m["final_states"]["2"] == "DONE"
+    assert next(u for u in m["uavs"] if u["id"] == 2)["reached_goal"]
+    after = [
+        (t, v, mode)
+        for t, v, mode in zip(truth.t, truth.values, truth.modes, strict=True)
+        if t > killed_s
+    ]
+    left = next(((t, mode) for t, _, mode in after if mode != "OFFBOARD"), None)
+    assert left is not None, {mode for _, _, mode in after}
+    values = np.asarray([v for _, v, _ in after])
+    stopped = np.flatnonzero(np.hypot(values[:, 3], values[:, 4]) < 0.2)
+    assert stopped.size
+    at_kill = np.asarray([v for t, v in zip(truth.t, truth.values, strict=True) if t <= killed_s])
+    print(
+        f"\nGCS failsafe: left GUIDED for {left[1]} {left[0] - killed_s:.2f} s after the kill; "
+        f"stopped {np.hypot(*(values[stopped[0], :2] - at_kill[-1, :2])):.2f} m beyond it, "
+        f"{after[stopped[0]][0] - killed_s:.2f} s after it"
+    )
+    assert left[0] - killed_s <= gcs["FS_GCS_TIMEOUT"] + 3.0
+    assert min_true_distance(run.trajectory) >= SAFETY_M
