@@ -98,6 +98,11 @@ BUCKETS = (
 )
 
 
+#: Issue 16's targets on 2 cores: real-time factor by UAV count, chapter-5 × 30 wall time.
+TARGET_RTF = {4: 500.0, 16: 50.0, 100: 30.0, 1000: 3.0}
+TARGET_SWEEP_S = 120.0
+
+
 def profile_summary(scenario: Scenario) -> str:
     """Share of profiled time per component (profiling roughly doubles the cost)."""
     prof = cProfile.Profile()
@@ -132,20 +137,26 @@ def sweep_estimate() -> None:
     )
     total = wall * SWEEP_REPEAT / SWEEP_SAMPLE_REPEAT
     print(
-        f"ESTIMATE chapter-5 × {SWEEP_REPEAT}: {total:.0f} s ({total / 60:.1f} min; target ≤ 5 min)"
+        f"ESTIMATE chapter-5 × {SWEEP_REPEAT}: {total:.0f} s ({total / 60:.1f} min; "
+        f"target ≤ {TARGET_SWEEP_S / 60:.0f} min, {total / TARGET_SWEEP_S:.2f}× it)"
     )
 
 
 def main() -> None:
     quick = "quick" in sys.argv[1:]
-    print(f"{'row':>10} {'UAVs':>5} {'sim s':>7} {'wall s':>7} {'cpu s':>7} {'RTF':>8}")
+    print(
+        f"{'row':>10} {'UAVs':>5} {'sim s':>7} {'wall s':>7} {'cpu s':>7} {'RTF':>8} "
+        f"{'target':>7} {'of it':>6}"
+    )
     rows = [(n, d) for n, d in ROWS if not (quick and n > 100)]
     for n, duration in rows:
         run, wall, cpu = timed(circle_scenario(n, duration), repeat=3 if n <= 16 else 1)
         sim_s = float(run.metrics["simulated_s"])
+        target = TARGET_RTF.get(n)
+        vs = f"{target:>7.0f} {sim_s / wall / target:>6.2f}" if target else ""
         print(
             f"{'circle' + str(n):>10} {n:>5} {sim_s:>7.1f} {wall:>7.2f} {cpu:>7.2f} "
-            f"{sim_s / wall:>8.1f}",
+            f"{sim_s / wall:>8.1f} {vs}",
             flush=True,
         )
     run, wall, cpu = timed(load_scenario(ROOT / "scenarios" / "ca4.toml"), repeat=3)
