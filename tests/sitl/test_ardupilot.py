@@ -10,10 +10,10 @@ import asyncio
 import json
 import sys
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
+from sitl_flights import CA2, SAFETY_M, flying, min_true_distance
 
 from swarm_agent.cli import main
 from swarm_agent.config.profile import load_profile_text
@@ -36,10 +36,7 @@ from swarm_agent.vehicles.ardupilot import (
 )
 from swarm_agent.vehicles.mavsdk_vehicle import MavsdkVehicle
 
-ROOT = Path(__file__).resolve().parents[2]
-CA2 = ROOT / "scenarios" / "ca2.toml"
 ORIGIN = Origin(50.685, 10.938, 510.0)
-SAFETY_M = 5.0
 
 # -- dialects ------------------------------------------------------------------------------
 
@@ -201,19 +198,6 @@ needs_build = pytest.mark.skipif(NO_BUILD is not None, reason=str(NO_BUILD))
 def harness(out: Path, **params: float) -> SitlHarness:
     options = SitlOptions(autopilot="ardupilot", fast=True, figures=False, autopilot_params=params)
     return SitlHarness(load_scenario(CA2), out, options)
-
-
-def min_true_distance(traj: Any) -> float:
-    """Closest approach of UAVs 1 and 2 over every instant both were recorded."""
-    p = traj.positions()
-    d = np.linalg.norm(p[:, 0] - p[:, 1], axis=-1)
-    d = d[np.isfinite(d)]
-    assert d.size > 100
-    return float(d.min())
-
-
-def flying(h: SitlHarness, uav: int) -> bool:
-    return h.states()[uav] == "FLYING"
 
 
 @pytest.mark.sitl

@@ -9,18 +9,14 @@ import asyncio
 import json
 import signal
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
+from sitl_flights import CA2, SAFETY_M, flying, min_true_distance
 
 from swarm_agent.config.scenario import load_scenario
 from swarm_agent.sitl.harness import FC_PREFIX, SitlHarness, SitlOptions
 from swarm_agent.sitl.px4 import px4_unavailable_reason
-
-ROOT = Path(__file__).resolve().parents[2]
-CA2 = ROOT / "scenarios" / "ca2.toml"
-SAFETY_M = 5.0
 
 AUTOPILOTS = [
     "sim",
@@ -39,19 +35,6 @@ AUTOPILOTS = [
 def harness(autopilot: str, out: Path) -> SitlHarness:
     options = SitlOptions(autopilot=autopilot, fast=True, figures=False)  # type: ignore[arg-type]
     return SitlHarness(load_scenario(CA2), out, options)
-
-
-def min_true_distance(traj: Any) -> float:
-    """Closest approach of UAVs 1 and 2 over every instant both were recorded (any state)."""
-    p = traj.positions()
-    d = np.linalg.norm(p[:, 0] - p[:, 1], axis=-1)
-    d = d[np.isfinite(d)]
-    assert d.size > 100
-    return float(d.min())
-
-
-def flying(h: SitlHarness, uav: int) -> bool:
-    return h.states()[uav] == "FLYING"
 
 
 @pytest.mark.sitl
