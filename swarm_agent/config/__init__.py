@@ -5,10 +5,9 @@ naming the file, the field and what is wrong.
 """
 
 from swarm_agent.config.errors import ConfigError, Issue
+from swarm_agent.config.fields import BehaviourKeys, GeoPoint
 from swarm_agent.config.profile import (
-    BehaviourKeys,
     GeoGoal,
-    GeoPoint,
     Profile,
     geodetic_to_ned,
     load_profile,

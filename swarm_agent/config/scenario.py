@@ -23,7 +23,7 @@ from swarm_agent.config.errors import (
     read_toml_file,
     show,
 )
-from swarm_agent.config.profile import (
+from swarm_agent.config.fields import (
     MAX_FLOCK,
     MAX_UAV_ID,
     BehaviourKeys,

@@ -21,7 +21,8 @@ from swarm_agent.config.errors import (
     read_toml_file,
     show,
 )
-from swarm_agent.config.profile import ConfigModel, Integer, Number, profile_from_document
+from swarm_agent.config.fields import ConfigModel, Integer, Number
+from swarm_agent.config.profile import profile_from_document
 from swarm_agent.config.toml_out import TomlWriteError, dump_toml
 from swarm_agent.runtime.keys import KeyFileError, load_keyring
 
