@@ -16,7 +16,6 @@ import math
 from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any, Literal
-from urllib.parse import SplitResult, parse_qs, urlsplit
 
 import pymap3d
 from pydantic import (
@@ -52,18 +51,6 @@ from swarm_agent.config.fields import (
 )
 from swarm_agent.core.params import BehaviourParams
 
-#: Vehicle URL schemes: the built-in simulated vehicle and MAVSDK connection strings.
-VEHICLE_SCHEMES: tuple[str, ...] = (
-    "sim",
-    "udp",
-    "udpin",
-    "udpout",
-    "tcp",
-    "tcpin",
-    "tcpout",
-    "serial",
-)
-
 
 class GeoGoal(ConfigModel):
     """A goal given as latitude/longitude (flown at the profile's altitude)."""
@@ -96,85 +83,31 @@ Goal = Annotated[
 # ---------------------------------------------------------------------------- URLs
 
 
-def _split_url(url: str, schemes: tuple[str, ...], example: str) -> SplitResult:
-    if "://" not in url:
-        raise PydanticCustomError(
-            "config_url",
-            "must be a URL like {example} (got {got})",
-            {"example": example, "got": show(url)},
-        )
-    parts = urlsplit(url)
-    if parts.scheme not in schemes:
-        known = ", ".join(f"{s}://" for s in schemes)
-        raise PydanticCustomError(
-            "config_url",
-            "unknown scheme {scheme} in {got} (expected one of {known})",
-            {"scheme": show(parts.scheme), "got": show(url), "known": known},
-        )
-    return parts
-
-
-def _url_error(url: str, why: str) -> PydanticCustomError:
-    return PydanticCustomError("config_url", "{why} (got {got})", {"why": why, "got": show(url)})
-
-
-def _port(url: str, parts: SplitResult) -> int:
-    try:
-        port = parts.port
-    except ValueError:
-        raise _url_error(url, "port must be 1..65535") from None
-    if port is None or port == 0:
-        raise _url_error(url, f"needs a port, e.g. {parts.scheme}://:14540")
-    return port
-
-
-def _parse_pair(text: str) -> tuple[float, float] | None:
-    try:
-        pair = tuple(float(x) for x in text.split(","))
-    except ValueError:
-        return None
-    if len(pair) != 2 or not all(math.isfinite(x) for x in pair):
-        return None
-    return pair[0], pair[1]
-
-
-def _query(url: str, parts: SplitResult) -> dict[str, str]:
-    try:
-        pairs = parse_qs(parts.query, keep_blank_values=True, strict_parsing=bool(parts.query))
-    except ValueError:
-        raise _url_error(url, "malformed query (expected ?key=value&...)") from None
-    return {k: v[-1] for k, v in pairs.items()}
+def _not_a_url(url: str, example: str) -> PydanticCustomError:
+    return PydanticCustomError(
+        "config_url",
+        "must be a URL like {example} (got {got})",
+        {"example": example, "got": show(url)},
+    )
 
 
 def check_vehicle_url(url: str) -> str:
-    """Validate a vehicle URL (``sim://``, ``udp://:14540``, ``serial:///dev/ttyACM0:921600``)."""
-    parts = _split_url(url, VEHICLE_SCHEMES, "udp://:14540")
-    if parts.scheme == "sim":
-        if parts.netloc or parts.path:
-            raise _url_error(url, "sim:// takes options only, as in sim://?start=N,E")
-        start = _query(url, parts).get("start")
-        if start is not None and _parse_pair(start) is None:
-            raise _url_error(url, "start must be two numbers N,E in metres, as in sim://?start=0,0")
-    elif parts.scheme == "serial":
-        device = parts.netloc + parts.path
-        if not device:
-            raise _url_error(url, "needs a device, e.g. serial:///dev/ttyACM0:921600")
-        _, sep, baud = device.rpartition(":")
-        if sep and not (baud.isdigit() and int(baud) > 0):
-            raise _url_error(url, "baud rate after ':' must be a positive integer")
-    else:
-        _port(url, parts)
-    return url
+    """Validate a vehicle URL by asking its driver (``vehicles.drivers.check_vehicle_url``)."""
+    if "://" not in url:
+        raise _not_a_url(url, "udp://:14540")
+    from swarm_agent.vehicles.base import VehicleError
+    from swarm_agent.vehicles.drivers import check_vehicle_url as driver_check
+
+    try:
+        return driver_check(url)
+    except (ValueError, VehicleError) as exc:
+        raise PydanticCustomError("config_url", "{why}", {"why": str(exc)}) from None
 
 
 def check_radio_url(url: str) -> str:
     """Validate a radio URL by asking its driver (``radios.drivers.check_radio_url``)."""
     if "://" not in url:
-        raise PydanticCustomError(
-            "config_url",
-            "must be a URL like {example} (got {got})",
-            {"example": "udp-broadcast://:47000", "got": show(url)},
-        )
+        raise _not_a_url(url, "udp-broadcast://:47000")
     from swarm_agent.radios.base import RadioError
     from swarm_agent.radios.drivers import check_radio_url as driver_check
 
@@ -214,9 +147,7 @@ class UavSection(ConfigModel):
 class VehicleSection(ConfigModel):
     """How to reach the flight controller."""
 
-    url: Annotated[
-        str, BeforeValidator(lambda v: check_vehicle_url(v) if isinstance(v, str) else v)
-    ]
+    url: Annotated[str, BeforeValidator(_if_str(check_vehicle_url))]
     """``sim://[?start=N,E]``, ``udp://:14540``, ``tcp://HOST:PORT`` or
     ``serial:///dev/ttyACM0:921600`` (MAVSDK connection strings)."""
     autopilot: Literal["auto", "px4", "ardupilot"] = "auto"
@@ -233,8 +164,9 @@ class VehicleSection(ConfigModel):
         """Start position ``(north_m, east_m)`` of a ``sim://?start=N,E`` vehicle, if given."""
         if not self.is_sim:
             return None
-        start = parse_qs(urlsplit(self.url).query).get("start")
-        return _parse_pair(start[-1]) if start else None
+        from swarm_agent.vehicles.sim_url import given_start
+
+        return given_start(self.url)
 
 
 class RadioSection(ConfigModel):

@@ -6,8 +6,7 @@ from __future__ import annotations
 import asyncio
 import math
 from collections.abc import AsyncIterator
-from typing import Any, Protocol
-from urllib.parse import parse_qsl, urlsplit
+from typing import Protocol
 
 from swarm_agent.core.neighbours import Vec2, Vec3
 from swarm_agent.sim.models import (
@@ -252,50 +251,3 @@ class SimVehicle:
                 current = asyncio.current_task()
                 if current is not None and current.cancelling():
                     raise
-
-
-def _parse_float(key: str, text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise ValueError(f"sim:// URL: {key}={text!r} is not a number") from None
-    if not math.isfinite(value):
-        raise ValueError(f"sim:// URL: {key}={text!r} must be finite")
-    return value
-
-
-def parse_sim_url(url: str) -> dict[str, Any]:
-    """``sim://?start=N,E&seed=S&gps=ideal|measured&id=K`` → its options (validated)."""
-    parts = urlsplit(url)
-    if parts.scheme != "sim":
-        raise ValueError(f"not a sim:// URL: {url!r}")
-    if parts.path not in ("", "/"):
-        raise ValueError(f"sim:// URL: unexpected path {parts.path!r} in {url!r}")
-    options: dict[str, Any] = {"start": (0.0, 0.0), "seed": 0, "gps": "measured", "id": 1}
-    for key, value in parse_qsl(parts.query, keep_blank_values=True, strict_parsing=False):
-        if key == "start":
-            fields = value.split(",")
-            if len(fields) != 2:
-                raise ValueError(
-                    f"sim:// URL: start={value!r}, expected start=NORTH,EAST in metres"
-                )
-            options["start"] = (_parse_float("start", fields[0]), _parse_float("start", fields[1]))
-        elif key == "seed":
-            try:
-                options["seed"] = int(value)
-            except ValueError:
-                raise ValueError(f"sim:// URL: seed={value!r} is not an integer") from None
-        elif key == "gps":
-            if value not in ("ideal", "measured"):
-                raise ValueError(f"sim:// URL: gps={value!r}, expected 'ideal' or 'measured'")
-            options["gps"] = value
-        elif key == "id":
-            try:
-                options["id"] = int(value)
-            except ValueError:
-                raise ValueError(f"sim:// URL: id={value!r} is not an integer") from None
-        else:
-            raise ValueError(
-                f"sim:// URL: unknown option {key!r} (known: start, seed, gps, id) in {url!r}"
-            )
-    return options

@@ -24,7 +24,8 @@ from swarm_agent.sim.models import (
     VehicleArrayModel,
     VehicleLimits,
 )
-from swarm_agent.sim.vehicle import SimVehicle, parse_sim_url
+from swarm_agent.sim.vehicle import SimVehicle
+from swarm_agent.vehicles.sim_url import parse_url
 
 #: PX4-style flight-mode names reported for each model mode.
 FLIGHT_MODE_NAMES: dict[int, str] = {
@@ -538,7 +539,7 @@ def open_sim_vehicle(
 
     ``params`` supplies ``max_accel_mps2``, ``jerk_mps3`` and ``gps_hacc_m``.
     """
-    options = parse_sim_url(url)
+    options = parse_url(url)
     if params is None:
         params = BehaviourParams()
     elif not isinstance(params, BehaviourParams):

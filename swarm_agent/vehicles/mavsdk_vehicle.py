@@ -62,6 +62,7 @@ from urllib.parse import parse_qs, urlsplit
 
 from swarm_agent.core.geo import Origin
 from swarm_agent.core.neighbours import Vec2, Vec3
+from swarm_agent.core.params import BehaviourParams
 from swarm_agent.vehicles.ardupilot import PX4, AutopilotDialect, choose_dialect
 from swarm_agent.vehicles.base import Telemetry, VehicleError
 
@@ -92,8 +93,12 @@ class ConnectionUrlError(VehicleError):
     """The connection URL is malformed or names an unknown transport (never retried)."""
 
 
+#: The URL schemes this driver opens (``open_url``): MAVSDK connection strings.
+SCHEMES = ("udp", "udpin", "udpout", "tcp", "tcpin", "tcpout", "serial")
+
+
 def mavsdk_url(url: str) -> str:
-    """Our connection URL → the MAVSDK 4 form.
+    """Our connection URL → the MAVSDK 4 form; ``ConnectionUrlError`` saying what is wrong.
 
     ``udp://[host]:port`` (listen) → ``udpin://host:port`` (0.0.0.0 when no host);
     ``tcp://host:port`` → ``tcpout://host:port``; ``serial:///dev/ttyX?baud=N`` →
@@ -103,22 +108,31 @@ def mavsdk_url(url: str) -> str:
     parts = urlsplit(url)
     scheme = parts.scheme
     if scheme in ("udpin", "udpout", "tcpin", "tcpout"):
-        _require_port(url, parts.netloc)
+        _require_port(url, scheme, parts.netloc)
         return url
     if scheme == "udp":
-        host, port = _require_port(url, parts.netloc)
+        host, port = _require_port(url, scheme, parts.netloc)
         return f"udpin://{host or '0.0.0.0'}:{port}"
     if scheme == "tcp":
-        host, port = _require_port(url, parts.netloc)
+        host, port = _require_port(url, scheme, parts.netloc)
         return f"tcpout://{host or '127.0.0.1'}:{port}"
     if scheme == "serial":
         path = parts.path
         if not path:
-            raise ConnectionUrlError(f"vehicle url {url!r}: serial needs a device path")
+            raise ConnectionUrlError(
+                f"vehicle url {url!r}: needs a device, e.g. serial:///dev/ttyACM0:921600"
+            )
+        _, sep, rate = path.rpartition(":")
+        if sep and not _positive(rate):
+            raise ConnectionUrlError(
+                f"vehicle url {url!r}: baud rate after ':' must be a positive integer"
+            )
         baud = parse_qs(parts.query).get("baud")
         if baud:
-            if not baud[0].isdigit():
-                raise ConnectionUrlError(f"vehicle url {url!r}: baud must be a number")
+            if not _positive(baud[0]):
+                raise ConnectionUrlError(
+                    f"vehicle url {url!r}: baud rate must be a positive integer"
+                )
             return f"serial://{path}:{baud[0]}"
         return f"serial://{path}"
     raise ConnectionUrlError(
@@ -127,11 +141,29 @@ def mavsdk_url(url: str) -> str:
     )
 
 
-def _require_port(url: str, netloc: str) -> tuple[str, int]:
+def _positive(text: str) -> bool:
+    return text.isdigit() and int(text) > 0
+
+
+def _require_port(url: str, scheme: str, netloc: str) -> tuple[str, int]:
     host, sep, port = netloc.rpartition(":")
-    if not sep or not port.isdigit() or not 0 < int(port) < 65536:
-        raise ConnectionUrlError(f"vehicle url {url!r}: expected host:port with a port 1..65535")
+    if not sep or not port or "]" in port:
+        raise ConnectionUrlError(f"vehicle url {url!r}: needs a port, e.g. {scheme}://:14540")
+    if not port.isdigit() or not 0 < int(port) < 65536:
+        raise ConnectionUrlError(f"vehicle url {url!r}: port must be 1..65535")
     return host, int(port)
+
+
+def parse_url(url: str) -> str:
+    """The MAVSDK form of ``url`` (``mavsdk_url``): this driver's URL check."""
+    return mavsdk_url(url)
+
+
+def open_url(
+    url: str, origin: Origin, params: BehaviourParams, *, autopilot: str = "auto"
+) -> MavsdkVehicle:
+    """A MAVLink vehicle behind ``url`` (not yet connected); ``params`` are not needed."""
+    return MavsdkVehicle(url, origin, autopilot=autopilot)
 
 
 def reconnect_delay(

@@ -149,7 +149,7 @@ def test_missing_sections_are_named(profile_dir: Path) -> None:
 @pytest.mark.parametrize(
     ("section", "url", "fragment"),
     [
-        ("vehicle", "mavlink://:14540", 'unknown scheme "mavlink"'),
+        ("vehicle", "mavlink://:14540", "unknown scheme 'mavlink'"),
         ("vehicle", "udp:14540", "must be a URL like"),
         ("vehicle", "udp://127.0.0.1", "needs a port"),
         ("vehicle", "udp://:99999", "port must be 1..65535"),
@@ -157,6 +157,8 @@ def test_missing_sections_are_named(profile_dir: Path) -> None:
         ("vehicle", "serial:///dev/ttyACM0:fast", "baud rate"),
         ("vehicle", "sim://?start=1", "start must be two numbers"),
         ("vehicle", "sim://host", "sim:// takes options only"),
+        ("vehicle", "sim://?speed=3", "unknown option 'speed'"),
+        ("vehicle", "serial:///dev/ttyACM0?baud=fast", "baud rate must be a positive integer"),
         ("radio", "udp://:47000", "unknown scheme 'udp'"),
         ("radio", "udp-broadcast://", "a port is required"),
         ("radio", "udp-multicast://10.0.0.1:47000", "224.0.0.0/4"),

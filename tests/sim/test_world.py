@@ -12,10 +12,11 @@ import pymap3d
 import pytest
 
 from swarm_agent.radios.base import Radio, RadioError
-from swarm_agent.sim.vehicle import SimVehicle, parse_sim_url
+from swarm_agent.sim.vehicle import SimVehicle
 from swarm_agent.sim.vloop import run_virtual
 from swarm_agent.sim.world import SimWorld, VehicleSpec, WorldSample, open_sim_vehicle
 from swarm_agent.vehicles.base import Telemetry, Vehicle, VehicleError
+from swarm_agent.vehicles.sim_url import parse_url as parse_sim_url
 
 ORIGIN = (47.397742, 8.545594, 488.0)
 T = TypeVar("T")
