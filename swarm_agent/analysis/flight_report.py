@@ -16,7 +16,7 @@ import numpy as np
 import numpy.typing as npt
 
 from swarm_agent.analysis.metrics import UavOutcome, UavSpec, compute_metrics, write_metrics
-from swarm_agent.analysis.trajectory import Trajectory, write_csv
+from swarm_agent.analysis.trajectory import MAX_GAP_S, Trajectory, resample, write_csv
 from swarm_agent.core.params import BEHAVIOUR_KEYS, BehaviourParams
 
 __all__ = [
@@ -35,8 +35,6 @@ FloatArray = npt.NDArray[np.float64]
 
 #: Sample period of the rebuilt trajectory (10 Hz, as the simulator).
 PERIOD_S = 0.1
-#: No interpolation across a telemetry gap longer than this.
-MAX_GAP_S = 1.0
 #: Marks a metrics.json written by this module (never overwrite another one).
 SOURCE = "logs"
 
@@ -340,22 +338,6 @@ def load_logs(folder: Path, warnings: list[str]) -> list[UavLog]:
 # --------------------------------------------------------------------------- resampling
 
 
-def _interp_gapped(x: FloatArray, xp: FloatArray, fp: FloatArray, max_gap_s: float) -> FloatArray:
-    """np.interp, but NaN outside [xp0, xpK] and inside gaps longer than ``max_gap_s``."""
-    out = np.full(len(x), np.nan)
-    if len(xp) == 0:
-        return out
-    if len(xp) == 1:
-        out[np.abs(x - xp[0]) <= 1e-9] = fp[0]
-        return out
-    inside = (x >= xp[0] - 1e-9) & (x <= xp[-1] + 1e-9)
-    hi = np.clip(np.searchsorted(xp, x, side="left"), 1, len(xp) - 1)
-    gap = xp[hi] - xp[hi - 1]
-    ok = inside & (gap <= max_gap_s + 1e-9)
-    out[ok] = np.interp(x[ok], xp, fp)
-    return out
-
-
 def build_trajectory(
     logs: Sequence[UavLog], *, period_s: float = PERIOD_S, max_gap_s: float = MAX_GAP_S
 ) -> tuple[Trajectory, float]:
@@ -388,15 +370,10 @@ def build_trajectory(
         return index[name]
 
     for k, log in enumerate(logs):
-        xp = log.time_s - epoch
-        for c, arr, j in (
-            ("n", log.ned, 0),
-            ("e", log.ned, 1),
-            ("d", log.ned, 2),
-            ("vn", log.vel, 0),
-            ("ve", log.vel, 1),
-        ):
-            cols[c][:, k] = _interp_gapped(t_rel, xp, arr[:, j], max_gap_s)
+        values = np.column_stack((log.ned, log.vel[:, :2]))
+        at = resample(t_rel, log.time_s - epoch, values, max_gap_s=max_gap_s)
+        for j, c in enumerate(("n", "e", "d", "vn", "ve")):
+            cols[c][:, k] = at[:, j]
         tr = log.transition_s - epoch
         idx = np.searchsorted(tr, t_rel + 1e-9, side="right") - 1
         covered = (idx >= 0) & (t_rel <= log.end_s - epoch + 1e-9)

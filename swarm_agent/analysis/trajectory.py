@@ -20,6 +20,7 @@ __all__ = [
     "Trajectory",
     "TrajectoryRecorder",
     "read_csv",
+    "resample",
     "write_csv",
 ]
 
@@ -46,6 +47,30 @@ _EXTRA_FORMATS = {"speed_mps": "%.3f", "flock": "%d"}
 _VALUE_COLUMNS = ("north_m", "east_m", "down_m", "vn_mps", "ve_mps")
 #: Rows formatted per write chunk (bounds the memory of the text being built).
 _CHUNK_ROWS = 200_000
+#: ``resample`` does not interpolate across a gap between samples longer than this, s.
+MAX_GAP_S = 1.0
+#: Slack of ``resample``'s ends and gaps, s (an instant 1 ns off a sample is on it).
+_RESAMPLE_SLACK_S = 1e-9
+
+
+def resample(
+    at: FloatArray, t: FloatArray, values: FloatArray, *, max_gap_s: float = MAX_GAP_S
+) -> FloatArray:
+    """One track's samples ``values`` (K, C) at increasing times ``t`` (K,), linearly
+    interpolated at the instants ``at``: (len(at), C), NaN before the first sample,
+    after the last and inside a gap between samples longer than ``max_gap_s``."""
+    out = np.full((len(at), values.shape[1]), np.nan)
+    if len(t) == 0:
+        return out
+    if len(t) == 1:
+        out[np.abs(at - t[0]) <= _RESAMPLE_SLACK_S] = values[0]
+        return out
+    inside = (at >= t[0] - _RESAMPLE_SLACK_S) & (at <= t[-1] + _RESAMPLE_SLACK_S)
+    hi = np.clip(np.searchsorted(t, at, side="left"), 1, len(t) - 1)
+    ok = inside & (t[hi] - t[hi - 1] <= max_gap_s + _RESAMPLE_SLACK_S)
+    for c in range(values.shape[1]):
+        out[ok, c] = np.interp(at[ok], t, values[:, c])
+    return out
 
 
 @dataclass(frozen=True, eq=False)

@@ -10,15 +10,16 @@ made for the run. A base station on the same radio sends START once every agent
 hovers at its start (and LAND when the scenario's duration limit passes).
 
 Afterwards the outputs of ``swarm-agent sim`` are written from what the processes
-recorded: ``trajectory.csv`` from the autopilots' ground-truth logs (resampled to
-common 10 Hz instants by linear interpolation; ``state`` is the agent's mission state
-from its JSON log, or ``FC_<mode>`` — the autopilot's flight mode — once the agent
-process has died without finishing), ``metrics.json`` (``swarm_agent.analysis.metrics``,
-mission times from the agents' logs) plus SITL figures: ``setpoint_stats`` (the
-offboard setpoint stream as the autopilot received it), ``agent_cpu_s`` and
-``autopilot_cpu_s`` (per process, from ``wait4``; ``*_cpu_pct`` over its life), exit
-codes, alarms, ``autopilot_faults`` (PX4: what the autopilot said of its own failures —
-sensor loss, blind landing — per UAV) and the run's events; and the figures.
+recorded: ``trajectory.csv`` from the autopilots' ground-truth logs (resampled to common
+10 Hz instants by linear interpolation, not across a gap of over 1 s; ``state`` is the
+agent's mission state from its JSON log, or ``FC_<mode>`` — the autopilot's flight mode
+— once the agent process has died without finishing), ``metrics.json``
+(``swarm_agent.analysis.metrics``, mission times from the agents' logs) plus SITL
+figures: ``setpoint_stats`` (the offboard setpoint stream as the autopilot received it),
+``agent_cpu_s`` and ``autopilot_cpu_s`` (per process, from ``wait4``; ``*_cpu_pct`` over
+its life), exit codes, alarms, ``autopilot_faults`` (PX4: what the autopilot said of its
+own failures — sensor loss, blind landing — per UAV) and the run's events; and the
+figures.
 
 Layout of OUT: ``sitl/`` (fleet key, one profile per UAV), ``logs/uavN.jsonl`` (agent
 logs), ``logs/*.out`` (console output of every process), ``truth/uavN.jsonl``
@@ -469,12 +470,13 @@ def build_trajectory(
     """The run as a ``Trajectory`` on common instants ``t0 + k·period_s``.
 
     Positions and velocities are interpolated linearly between the truth samples
-    (NaN outside a UAV's truth log). ``state`` is the agent's state at that instant;
+    (``analysis.trajectory.resample``: NaN outside a UAV's truth log and inside a gap in it
+    longer than ``resample``'s ``MAX_GAP_S``). ``state`` is the agent's state at that instant;
     after ``agent_death_s[uav]`` (the agent died without finishing) it is ``FC_`` +
     the autopilot's flight mode. ``t_s`` counts from ``t0`` (default: the first truth
     sample of any UAV).
     """
-    from swarm_agent.analysis.trajectory import Trajectory
+    from swarm_agent.analysis.trajectory import Trajectory, resample
 
     starts = [truth[u].t[0] for u in uav_ids if truth[u].t]
     ends = [truth[u].t[-1] for u in uav_ids if truth[u].t]
@@ -482,7 +484,7 @@ def build_trajectory(
         raise SitlError("no autopilot recorded any state: nothing to make a trajectory of")
     origin_t = min(starts) if t0 is None else t0
     k = math.floor((max(ends) - origin_t) / period_s + 1e-9)
-    grid = origin_t + period_s * np.arange(max(k, 0) + 1)
+    grid = np.asarray(origin_t + period_s * np.arange(max(k, 0) + 1), dtype=np.float64)
     n_t, n = len(grid), len(uav_ids)
     cols = {c: np.full((n_t, n), np.nan) for c in ("n", "e", "d", "vn", "ve")}
     states: list[list[str]] = []
@@ -490,11 +492,12 @@ def build_trajectory(
         tr = truth[u]
         agent_states = state_at(grid, agents[u].transitions if u in agents else [])
         if tr.t:
-            t = np.asarray(tr.t)
-            vals = np.asarray(tr.values)
+            t = np.asarray(tr.t, dtype=np.float64)
+            vals = np.asarray(tr.values, dtype=np.float64)
             inside = (grid >= t[0]) & (grid <= t[-1])
+            at = resample(grid, t, vals)
             for c, name in enumerate(("n", "e", "d", "vn", "ve")):
-                cols[name][inside, j] = np.interp(grid[inside], t, vals[:, c])
+                cols[name][:, j] = at[:, c]
             mode_idx = np.clip(np.searchsorted(t, grid, side="right") - 1, 0, len(t) - 1)
             death = agent_death_s.get(u)
             if death is not None:

@@ -146,6 +146,19 @@ def test_build_trajectory_resamples_and_marks_a_dead_agent() -> None:
     assert traj.extra["speed_mps"][5, 0] == pytest.approx(10.0)
 
 
+def test_build_trajectory_does_not_interpolate_across_a_gap_in_the_truth_log() -> None:
+    truth = _truth(100.0, 11, 0.0)
+    for name in ("t", "values", "modes"):  # samples 3..6 lost: a 0.5 s hole, kept
+        getattr(truth, name)[3:7] = []
+    held = build_trajectory([1], {1: truth}, {1: AgentTrack()}, {1: None})
+    assert held.north_m[4, 0] == pytest.approx(4.0)
+    long = _truth(100.0, 11, 0.0)
+    long.t[6:] = [t + 1.0 for t in long.t[6:]]  # a 1.1 s hole after sample 5
+    traj = build_trajectory([1], {1: long}, {1: AgentTrack()}, {1: None})
+    assert traj.north_m[5, 0] == pytest.approx(5.0) and traj.north_m[17, 0] == pytest.approx(7.0)
+    assert np.isnan(traj.north_m[6:16, 0]).all()
+
+
 def test_profile_document_is_a_valid_profile(tmp_path: Path) -> None:
     from swarm_agent.config.toml_out import dump_toml
 
