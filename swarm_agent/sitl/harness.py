@@ -67,6 +67,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from swarm_agent.config.plan import UavPlan, plan_run
 from swarm_agent.config.scenario import Scenario, UavSpec
 from swarm_agent.core import messages as msg
 from swarm_agent.core.geo import Origin
@@ -554,14 +555,9 @@ class SitlRun:
     timed_out: bool
 
 
-def _origin(scenario: Scenario) -> Origin:
-    o = scenario.world.origin
-    return Origin(float(o.lat_deg), float(o.lon_deg), float(o.alt_amsl_m))
-
-
 def profile_document(
-    scenario: Scenario,
-    spec: UavSpec,
+    origin: Origin,
+    uav: UavPlan,
     *,
     vehicle_url: str,
     radio_url: str,
@@ -570,34 +566,29 @@ def profile_document(
     ready_timeout_s: float = 60.0,
     autopilot: str = "auto",
 ) -> dict[str, Any]:
-    """The mission profile (as a TOML document) of one UAV of ``scenario``."""
-    o = scenario.world.origin
-    params = scenario.params_for(spec)
-    behaviour = scenario.defaults.behaviour_overrides() | spec.behaviour_overrides()
-    extent = max(
-        math.hypot(float(p[0]), float(p[1])) for u in scenario.uavs for p in [u.start, *u.goals]
-    )
-    alt = params.altitude_m
+    """The mission profile (as a TOML document) of one UAV of a run's plan
+    (``config.plan``): its origin, goals, behaviour keys as set (numbers and names) and
+    safety limits."""
     return {
-        "uav": {"id": int(spec.id), "flock": int(spec.flock), "name": f"uav{spec.id}"},
+        "uav": {"id": uav.id, "flock": uav.flock, "name": f"uav{uav.id}"},
         "vehicle": {"url": vehicle_url, "autopilot": autopilot},
         "radio": {"url": radio_url},
         "security": {"key_file": str(key_file)},
         "mission": {
             "origin": {
-                "lat_deg": float(o.lat_deg),
-                "lon_deg": float(o.lon_deg),
-                "alt_amsl_m": float(o.alt_amsl_m),
+                "lat_deg": origin.lat_deg,
+                "lon_deg": origin.lon_deg,
+                "alt_amsl_m": origin.alt_amsl_m,
             },
-            "goals": [[float(g[0]), float(g[1])] for g in spec.goals],
+            "goals": [list(g) for g in uav.goals_ne],
             "auto_start": False,
             "land_at_end": True,
         },
-        "behaviour": {k: float(v) for k, v in behaviour.items()},
+        "behaviour": dict(uav.behaviour),
         "safety": {
-            "geofence_radius_m": float(max(200.0, 2.0 * extent + 50.0)),
-            "min_altitude_m": float(min(2.0, alt / 2.0)),
-            "max_altitude_m": float(alt + 50.0),
+            "geofence_radius_m": uav.geofence_radius_m,
+            "min_altitude_m": uav.min_altitude_m,
+            "max_altitude_m": uav.max_altitude_m,
             "ready_timeout_s": float(ready_timeout_s),
         },
         "logging": {"dir": str(log_dir), "console": False, "telemetry_hz": 5.0},
@@ -620,7 +611,8 @@ class SitlHarness:
         self.scenario = scenario
         self.out_dir = Path(out_dir)
         self.options = options or SitlOptions()
-        self.origin = _origin(scenario)
+        self.plan = plan_run(scenario)
+        self.origin = self.plan.origin
         self.slots: list[UavSlot] = []
         self.radio_port: int | None = None
         self.events: list[dict[str, Any]] = []
@@ -708,7 +700,7 @@ class SitlHarness:
         ports = pick_ports(1 + own_ports)
         self.radio_port = ports[0]
         radio_url = f"udp-broadcast://{RADIO_BROADCAST_ADDR}:{self.radio_port}"
-        for k, spec in enumerate(uavs):
+        for k, (spec, uav) in enumerate(zip(uavs, self.plan.uavs, strict=True)):
             if opts.autopilot in ("sim", "ardupilot"):
                 url = f"udpin://127.0.0.1:{ports[1 + k]}"
             else:
@@ -717,7 +709,7 @@ class SitlHarness:
                 url = f"udpin://0.0.0.0:{API_PORT_BASE + k}"
             slot = UavSlot(
                 spec=spec,
-                params=self.scenario.params_for(spec),
+                params=uav.params,
                 index=k,
                 sysid=k + 1,
                 vehicle_url=url,
@@ -728,8 +720,8 @@ class SitlHarness:
             for stale in (slot.agent_log, slot.truth_log):
                 stale.unlink(missing_ok=True)  # the agent's log appends
             doc = profile_document(
-                self.scenario,
-                spec,
+                self.origin,
+                uav,
                 vehicle_url=url,
                 radio_url=radio_url,
                 key_file=key_file,

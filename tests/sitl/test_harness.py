@@ -19,6 +19,7 @@ import pytest
 import pytest_asyncio
 
 from swarm_agent.cli import main
+from swarm_agent.config.plan import plan_run
 from swarm_agent.config.profile import load_profile
 from swarm_agent.config.scenario import load_scenario_text
 from swarm_agent.core.messages import Keyring
@@ -179,9 +180,10 @@ altitude_m = 12.0
     )
     key = tmp_path / "fleet.key"
     write_keyfile(key, Keyring({1: new_key()}))
+    plan = plan_run(scenario)
     doc = profile_document(
-        scenario,
-        scenario.uavs[0],
+        plan.origin,
+        plan.uavs[0],
         vehicle_url="udpin://127.0.0.1:20001",
         radio_url="udp-broadcast://127.255.255.255:20000",
         key_file=key,
@@ -195,6 +197,55 @@ altitude_m = 12.0
     assert profile.goals_ned() == [(30.0, 5.0), (0.0, 0.0)]
     assert profile.mission.auto_start is False
     assert profile.vehicle.url == "udpin://127.0.0.1:20001"
+    # The run plan's limits, as the simulator flies them.
+    uav = plan.uavs[0]
+    assert (
+        profile.safety.geofence_radius_m,
+        profile.safety.min_altitude_m,
+        profile.safety.max_altitude_m,
+    ) == (uav.geofence_radius_m, uav.min_altitude_m, uav.max_altitude_m)
+    assert profile.mission.origin.lat_deg == plan.origin.lat_deg
+
+
+def test_profile_document_keeps_a_planner_name(tmp_path: Path) -> None:
+    from swarm_agent.config.toml_out import dump_toml
+
+    scenario = load_scenario_text(
+        """
+name = "orca"
+duration_limit_s = 60
+[defaults]
+planner = "orca"
+max_speed_mps = 2
+[[uav]]
+id = 1
+start = [0.0, 0.0]
+goals = [[40.0, 0.0]]
+[[uav]]
+id = 2
+start = [40.0, 0.0]
+goals = [[0.0, 0.0]]
+planner = "potential-field"
+"""
+    )
+    key = tmp_path / "fleet.key"
+    write_keyfile(key, Keyring({1: new_key()}))
+    plan = plan_run(scenario)
+    for uav, planner in zip(plan.uavs, ("orca", "potential-field"), strict=True):
+        doc = profile_document(
+            plan.origin,
+            uav,
+            vehicle_url="udpin://127.0.0.1:20001",
+            radio_url="udp-broadcast://127.255.255.255:20000",
+            key_file=key,
+            log_dir=tmp_path / "logs",
+        )
+        path = tmp_path / f"uav{uav.id}.toml"
+        path.write_text(dump_toml(doc))
+        profile = load_profile(path)
+        assert profile.behaviour.planner == planner
+        assert profile.behaviour_params() == uav.params
+        assert profile.behaviour_params().max_speed_mps == 2.0
 
 
 def test_ports_are_free_and_taken_ones_are_seen() -> None:
