@@ -6,28 +6,23 @@ the safety limits and logging. ``load_profile`` reads and validates one; any
 problem is a ``ConfigError`` naming the file, the field and what is wrong, raised
 before anything connects. Relative paths resolve against the profile's directory.
 
-Also defines the pieces the scenario loader shares (``BehaviourKeys``, ``GeoPoint``,
-``NedPoint``).
+The pieces it shares with the scenario loader (``BehaviourKeys``, ``GeoPoint``,
+``NedPoint``) are in ``config.fields``.
 """
 
 from __future__ import annotations
 
 import math
-import re
 from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any, Literal
-from urllib.parse import SplitResult, parse_qs, urlsplit
 
 import pymap3d
 from pydantic import (
-    BaseModel,
     BeforeValidator,
-    ConfigDict,
     Discriminator,
     Field,
     PrivateAttr,
-    Strict,
     Tag,
     ValidationError,
     ValidationInfo,
@@ -43,57 +38,18 @@ from swarm_agent.config.errors import (
     read_toml_file,
     show,
 )
-from swarm_agent.core.params import BEHAVIOUR_KEYS, PLANNER_NAMES, BehaviourParams
-
-#: UAV ids and flock numbers are small integers (they travel in every message).
-MAX_UAV_ID = 65535  # the wire carries 16-bit sender ids; 0 is the base station
-MAX_FLOCK = 255
-
-#: Vehicle URL schemes: the built-in simulated vehicle and MAVSDK connection strings.
-VEHICLE_SCHEMES: tuple[str, ...] = (
-    "sim",
-    "udp",
-    "udpin",
-    "udpout",
-    "tcp",
-    "tcpin",
-    "tcpout",
-    "serial",
+from swarm_agent.config.fields import (
+    MAX_FLOCK,
+    MAX_UAV_ID,
+    BehaviourKeys,
+    ConfigModel,
+    Flag,
+    GeoPoint,
+    Integer,
+    NedPoint,
+    Number,
 )
-
-Number = Annotated[float, Strict()]
-"""A finite number (TOML integer or float; strings and booleans are refused)."""
-Integer = Annotated[int, Strict()]
-Flag = Annotated[bool, Strict()]
-
-
-def _ned_shape(value: Any) -> Any:
-    if not isinstance(value, list | tuple) or len(value) != 2:
-        raise PydanticCustomError(
-            "config_ned", "must be [north_m, east_m], two numbers (got {got})", {"got": show(value)}
-        )
-    return value
-
-
-NedPoint = Annotated[tuple[Number, Number], BeforeValidator(_ned_shape)]
-"""A horizontal position ``[north_m, east_m]`` in metres from the mission origin."""
-
-
-class ConfigModel(BaseModel):
-    model_config = ConfigDict(
-        extra="forbid", frozen=True, allow_inf_nan=False, use_attribute_docstrings=True
-    )
-
-
-class GeoPoint(ConfigModel):
-    """A geodetic point: the mission origin."""
-
-    lat_deg: Annotated[Number, Field(ge=-90.0, le=90.0)]
-    """Latitude, degrees north (WGS-84)."""
-    lon_deg: Annotated[Number, Field(ge=-180.0, le=180.0)]
-    """Longitude, degrees east (WGS-84)."""
-    alt_amsl_m: Annotated[Number, Field(ge=-500.0, le=9000.0)]
-    """Altitude above mean sea level of the ground at the origin, metres."""
+from swarm_agent.core.params import BehaviourParams
 
 
 class GeoGoal(ConfigModel):
@@ -124,166 +80,34 @@ Goal = Annotated[
 ]
 
 
-def _tidy_behaviour_message(text: str, name: str, value: float) -> str:
-    """BehaviourParams says ``name: must be > 0, got -1.0``; we say ``must be > 0 (got -1)``."""
-    text = text.removeprefix(f"{name}: ")
-    text = re.sub(r",? got .*$", "", text)
-    return f"{text} (got {show(value)})"
-
-
-class BehaviourKeys(ConfigModel):
-    """The behaviour keys of SPEC §10; a key left out takes its default (core.params)."""
-
-    max_speed_mps: Number | None = None
-    """Cruise speed, m/s (default 2.0)."""
-    safety_distance_m: Number | None = None
-    """No UAV of another flock may come closer, m (default 5.0)."""
-    reaction_distance_m: Number | None = None
-    """Width of the reaction zone outside the safety distance, m (default 10.0)."""
-    comm_period_s: Number | None = None
-    """FLOCAM broadcast period, s (default 1.0)."""
-    neighbor_ttl_s: Number | None = None
-    """A silent neighbour is dropped after this, s (default 3 × comm_period_s)."""
-    min_flock_distance_m: Number | None = None
-    """Flock members may not come closer, m (default 2.0)."""
-    flock_range_m: Number | None = None
-    """Width of the flock band, m (default reaction_distance_m / 2)."""
-    street_width_m: Number | None = None
-    """Width of the virtual street, m (default 10.0)."""
-    goal_tolerance_m: Number | None = None
-    """A lone UAV has reached a goal closer than this, m (default 1.0)."""
-    altitude_m: Number | None = None
-    """Flight altitude above the origin, m (default 10.0)."""
-    max_accel_mps2: Number | None = None
-    """Horizontal acceleration limit, m/s² (default 2.29)."""
-    jerk_mps3: Number | None = None
-    """Jerk limit, m/s³ (default 2.09)."""
-    gps_hacc_m: Number | None = None
-    """GPS horizontal accuracy 1σ, m (default 1.0)."""
-    planner_period_s: Number | None = None
-    """Planner tick period, s (default 0.1)."""
-    planner: str | None = None
-    """Which planner decides: "force-torque" (default), "orca" or "potential-field"."""
-
-    @field_validator("planner")
-    @classmethod
-    def _known_planner(cls, value: str | None) -> str | None:
-        if value is not None and value not in PLANNER_NAMES:
-            raise PydanticCustomError(
-                "config_planner",
-                "must be one of {allowed} (got {got})",
-                {"allowed": ", ".join(f'"{n}"' for n in PLANNER_NAMES), "got": show(value)},
-            )
-        return value
-
-    @field_validator(*BEHAVIOUR_KEYS)
-    @classmethod
-    def _in_range(cls, value: float | None, info: ValidationInfo) -> float | None:
-        # BehaviourParams owns the ranges; validate the key alone so the error names it.
-        if value is None:
-            return None
-        name = info.field_name or ""
-        try:
-            one: dict[str, Any] = {name: value}
-            BehaviourParams(**one)
-        except ValueError as exc:
-            raise PydanticCustomError(
-                "config_behaviour",
-                "{reason}",
-                {"reason": _tidy_behaviour_message(str(exc), name, value)},
-            ) from None
-        return value
-
-    def behaviour_overrides(self) -> dict[str, Any]:
-        """The behaviour keys that were set (numbers, and ``planner``)."""
-        out: dict[str, Any] = {k: v for k in BEHAVIOUR_KEYS if (v := getattr(self, k)) is not None}
-        if self.planner is not None:
-            out["planner"] = self.planner
-        return out
-
-
 # ---------------------------------------------------------------------------- URLs
 
 
-def _split_url(url: str, schemes: tuple[str, ...], example: str) -> SplitResult:
-    if "://" not in url:
-        raise PydanticCustomError(
-            "config_url",
-            "must be a URL like {example} (got {got})",
-            {"example": example, "got": show(url)},
-        )
-    parts = urlsplit(url)
-    if parts.scheme not in schemes:
-        known = ", ".join(f"{s}://" for s in schemes)
-        raise PydanticCustomError(
-            "config_url",
-            "unknown scheme {scheme} in {got} (expected one of {known})",
-            {"scheme": show(parts.scheme), "got": show(url), "known": known},
-        )
-    return parts
-
-
-def _url_error(url: str, why: str) -> PydanticCustomError:
-    return PydanticCustomError("config_url", "{why} (got {got})", {"why": why, "got": show(url)})
-
-
-def _port(url: str, parts: SplitResult) -> int:
-    try:
-        port = parts.port
-    except ValueError:
-        raise _url_error(url, "port must be 1..65535") from None
-    if port is None or port == 0:
-        raise _url_error(url, f"needs a port, e.g. {parts.scheme}://:14540")
-    return port
-
-
-def _parse_pair(text: str) -> tuple[float, float] | None:
-    try:
-        pair = tuple(float(x) for x in text.split(","))
-    except ValueError:
-        return None
-    if len(pair) != 2 or not all(math.isfinite(x) for x in pair):
-        return None
-    return pair[0], pair[1]
-
-
-def _query(url: str, parts: SplitResult) -> dict[str, str]:
-    try:
-        pairs = parse_qs(parts.query, keep_blank_values=True, strict_parsing=bool(parts.query))
-    except ValueError:
-        raise _url_error(url, "malformed query (expected ?key=value&...)") from None
-    return {k: v[-1] for k, v in pairs.items()}
+def _not_a_url(url: str, example: str) -> PydanticCustomError:
+    return PydanticCustomError(
+        "config_url",
+        "must be a URL like {example} (got {got})",
+        {"example": example, "got": show(url)},
+    )
 
 
 def check_vehicle_url(url: str) -> str:
-    """Validate a vehicle URL (``sim://``, ``udp://:14540``, ``serial:///dev/ttyACM0:921600``)."""
-    parts = _split_url(url, VEHICLE_SCHEMES, "udp://:14540")
-    if parts.scheme == "sim":
-        if parts.netloc or parts.path:
-            raise _url_error(url, "sim:// takes options only, as in sim://?start=N,E")
-        start = _query(url, parts).get("start")
-        if start is not None and _parse_pair(start) is None:
-            raise _url_error(url, "start must be two numbers N,E in metres, as in sim://?start=0,0")
-    elif parts.scheme == "serial":
-        device = parts.netloc + parts.path
-        if not device:
-            raise _url_error(url, "needs a device, e.g. serial:///dev/ttyACM0:921600")
-        _, sep, baud = device.rpartition(":")
-        if sep and not (baud.isdigit() and int(baud) > 0):
-            raise _url_error(url, "baud rate after ':' must be a positive integer")
-    else:
-        _port(url, parts)
-    return url
+    """Validate a vehicle URL by asking its driver (``vehicles.drivers.check_vehicle_url``)."""
+    if "://" not in url:
+        raise _not_a_url(url, "udp://:14540")
+    from swarm_agent.vehicles.base import VehicleError
+    from swarm_agent.vehicles.drivers import check_vehicle_url as driver_check
+
+    try:
+        return driver_check(url)
+    except (ValueError, VehicleError) as exc:
+        raise PydanticCustomError("config_url", "{why}", {"why": str(exc)}) from None
 
 
 def check_radio_url(url: str) -> str:
     """Validate a radio URL by asking its driver (``radios.drivers.check_radio_url``)."""
     if "://" not in url:
-        raise PydanticCustomError(
-            "config_url",
-            "must be a URL like {example} (got {got})",
-            {"example": "udp-broadcast://:47000", "got": show(url)},
-        )
+        raise _not_a_url(url, "udp-broadcast://:47000")
     from swarm_agent.radios.base import RadioError
     from swarm_agent.radios.drivers import check_radio_url as driver_check
 
@@ -323,9 +147,7 @@ class UavSection(ConfigModel):
 class VehicleSection(ConfigModel):
     """How to reach the flight controller."""
 
-    url: Annotated[
-        str, BeforeValidator(lambda v: check_vehicle_url(v) if isinstance(v, str) else v)
-    ]
+    url: Annotated[str, BeforeValidator(_if_str(check_vehicle_url))]
     """``sim://[?start=N,E]``, ``udp://:14540``, ``tcp://HOST:PORT`` or
     ``serial:///dev/ttyACM0:921600`` (MAVSDK connection strings)."""
     autopilot: Literal["auto", "px4", "ardupilot"] = "auto"
@@ -342,8 +164,9 @@ class VehicleSection(ConfigModel):
         """Start position ``(north_m, east_m)`` of a ``sim://?start=N,E`` vehicle, if given."""
         if not self.is_sim:
             return None
-        start = parse_qs(urlsplit(self.url).query).get("start")
-        return _parse_pair(start[-1]) if start else None
+        from swarm_agent.vehicles.sim_url import given_start
+
+        return given_start(self.url)
 
 
 class RadioSection(ConfigModel):

@@ -10,15 +10,16 @@ made for the run. A base station on the same radio sends START once every agent
 hovers at its start (and LAND when the scenario's duration limit passes).
 
 Afterwards the outputs of ``swarm-agent sim`` are written from what the processes
-recorded: ``trajectory.csv`` from the autopilots' ground-truth logs (resampled to
-common 10 Hz instants by linear interpolation; ``state`` is the agent's mission state
-from its JSON log, or ``FC_<mode>`` — the autopilot's flight mode — once the agent
-process has died without finishing), ``metrics.json`` (``swarm_agent.analysis.metrics``,
-mission times from the agents' logs) plus SITL figures: ``setpoint_stats`` (the
-offboard setpoint stream as the autopilot received it), ``agent_cpu_s`` and
-``autopilot_cpu_s`` (per process, from ``wait4``; ``*_cpu_pct`` over its life), exit
-codes, alarms, ``autopilot_faults`` (PX4: what the autopilot said of its own failures —
-sensor loss, blind landing — per UAV) and the run's events; and the figures.
+recorded: ``trajectory.csv`` from the autopilots' ground-truth logs (resampled to common
+10 Hz instants by linear interpolation, not across a gap of over 1 s; ``state`` is the
+agent's mission state from its JSON log, or ``FC_<mode>`` — the autopilot's flight mode
+— once the agent process has died without finishing), ``metrics.json``
+(``swarm_agent.analysis.metrics``, mission times from the agents' logs) plus SITL
+figures: ``setpoint_stats`` (the offboard setpoint stream as the autopilot received it),
+``agent_cpu_s`` and ``autopilot_cpu_s`` (per process, from ``wait4``; ``*_cpu_pct`` over
+its life), exit codes, alarms, ``autopilot_faults`` (PX4: what the autopilot said of its
+own failures — sensor loss, blind landing — per UAV) and the run's events; and the
+figures.
 
 Layout of OUT: ``sitl/`` (fleet key, one profile per UAV), ``logs/uavN.jsonl`` (agent
 logs), ``logs/*.out`` (console output of every process), ``truth/uavN.jsonl``
@@ -66,6 +67,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from swarm_agent.config.plan import UavPlan, plan_run
 from swarm_agent.config.scenario import Scenario, UavSpec
 from swarm_agent.core import messages as msg
 from swarm_agent.core.geo import Origin
@@ -469,12 +471,13 @@ def build_trajectory(
     """The run as a ``Trajectory`` on common instants ``t0 + k·period_s``.
 
     Positions and velocities are interpolated linearly between the truth samples
-    (NaN outside a UAV's truth log). ``state`` is the agent's state at that instant;
+    (``analysis.trajectory.resample``: NaN outside a UAV's truth log and inside a gap in it
+    longer than ``resample``'s ``MAX_GAP_S``). ``state`` is the agent's state at that instant;
     after ``agent_death_s[uav]`` (the agent died without finishing) it is ``FC_`` +
     the autopilot's flight mode. ``t_s`` counts from ``t0`` (default: the first truth
     sample of any UAV).
     """
-    from swarm_agent.analysis.trajectory import Trajectory
+    from swarm_agent.analysis.trajectory import Trajectory, resample
 
     starts = [truth[u].t[0] for u in uav_ids if truth[u].t]
     ends = [truth[u].t[-1] for u in uav_ids if truth[u].t]
@@ -482,7 +485,7 @@ def build_trajectory(
         raise SitlError("no autopilot recorded any state: nothing to make a trajectory of")
     origin_t = min(starts) if t0 is None else t0
     k = math.floor((max(ends) - origin_t) / period_s + 1e-9)
-    grid = origin_t + period_s * np.arange(max(k, 0) + 1)
+    grid = np.asarray(origin_t + period_s * np.arange(max(k, 0) + 1), dtype=np.float64)
     n_t, n = len(grid), len(uav_ids)
     cols = {c: np.full((n_t, n), np.nan) for c in ("n", "e", "d", "vn", "ve")}
     states: list[list[str]] = []
@@ -490,11 +493,12 @@ def build_trajectory(
         tr = truth[u]
         agent_states = state_at(grid, agents[u].transitions if u in agents else [])
         if tr.t:
-            t = np.asarray(tr.t)
-            vals = np.asarray(tr.values)
+            t = np.asarray(tr.t, dtype=np.float64)
+            vals = np.asarray(tr.values, dtype=np.float64)
             inside = (grid >= t[0]) & (grid <= t[-1])
+            at = resample(grid, t, vals)
             for c, name in enumerate(("n", "e", "d", "vn", "ve")):
-                cols[name][inside, j] = np.interp(grid[inside], t, vals[:, c])
+                cols[name][:, j] = at[:, c]
             mode_idx = np.clip(np.searchsorted(t, grid, side="right") - 1, 0, len(t) - 1)
             death = agent_death_s.get(u)
             if death is not None:
@@ -551,14 +555,9 @@ class SitlRun:
     timed_out: bool
 
 
-def _origin(scenario: Scenario) -> Origin:
-    o = scenario.world.origin
-    return Origin(float(o.lat_deg), float(o.lon_deg), float(o.alt_amsl_m))
-
-
 def profile_document(
-    scenario: Scenario,
-    spec: UavSpec,
+    origin: Origin,
+    uav: UavPlan,
     *,
     vehicle_url: str,
     radio_url: str,
@@ -567,34 +566,29 @@ def profile_document(
     ready_timeout_s: float = 60.0,
     autopilot: str = "auto",
 ) -> dict[str, Any]:
-    """The mission profile (as a TOML document) of one UAV of ``scenario``."""
-    o = scenario.world.origin
-    params = scenario.params_for(spec)
-    behaviour = scenario.defaults.behaviour_overrides() | spec.behaviour_overrides()
-    extent = max(
-        math.hypot(float(p[0]), float(p[1])) for u in scenario.uavs for p in [u.start, *u.goals]
-    )
-    alt = params.altitude_m
+    """The mission profile (as a TOML document) of one UAV of a run's plan
+    (``config.plan``): its origin, goals, behaviour keys as set (numbers and names) and
+    safety limits."""
     return {
-        "uav": {"id": int(spec.id), "flock": int(spec.flock), "name": f"uav{spec.id}"},
+        "uav": {"id": uav.id, "flock": uav.flock, "name": f"uav{uav.id}"},
         "vehicle": {"url": vehicle_url, "autopilot": autopilot},
         "radio": {"url": radio_url},
         "security": {"key_file": str(key_file)},
         "mission": {
             "origin": {
-                "lat_deg": float(o.lat_deg),
-                "lon_deg": float(o.lon_deg),
-                "alt_amsl_m": float(o.alt_amsl_m),
+                "lat_deg": origin.lat_deg,
+                "lon_deg": origin.lon_deg,
+                "alt_amsl_m": origin.alt_amsl_m,
             },
-            "goals": [[float(g[0]), float(g[1])] for g in spec.goals],
+            "goals": [list(g) for g in uav.goals_ne],
             "auto_start": False,
             "land_at_end": True,
         },
-        "behaviour": {k: float(v) for k, v in behaviour.items()},
+        "behaviour": dict(uav.behaviour),
         "safety": {
-            "geofence_radius_m": float(max(200.0, 2.0 * extent + 50.0)),
-            "min_altitude_m": float(min(2.0, alt / 2.0)),
-            "max_altitude_m": float(alt + 50.0),
+            "geofence_radius_m": uav.geofence_radius_m,
+            "min_altitude_m": uav.min_altitude_m,
+            "max_altitude_m": uav.max_altitude_m,
             "ready_timeout_s": float(ready_timeout_s),
         },
         "logging": {"dir": str(log_dir), "console": False, "telemetry_hz": 5.0},
@@ -617,7 +611,8 @@ class SitlHarness:
         self.scenario = scenario
         self.out_dir = Path(out_dir)
         self.options = options or SitlOptions()
-        self.origin = _origin(scenario)
+        self.plan = plan_run(scenario)
+        self.origin = self.plan.origin
         self.slots: list[UavSlot] = []
         self.radio_port: int | None = None
         self.events: list[dict[str, Any]] = []
@@ -705,7 +700,7 @@ class SitlHarness:
         ports = pick_ports(1 + own_ports)
         self.radio_port = ports[0]
         radio_url = f"udp-broadcast://{RADIO_BROADCAST_ADDR}:{self.radio_port}"
-        for k, spec in enumerate(uavs):
+        for k, (spec, uav) in enumerate(zip(uavs, self.plan.uavs, strict=True)):
             if opts.autopilot in ("sim", "ardupilot"):
                 url = f"udpin://127.0.0.1:{ports[1 + k]}"
             else:
@@ -714,7 +709,7 @@ class SitlHarness:
                 url = f"udpin://0.0.0.0:{API_PORT_BASE + k}"
             slot = UavSlot(
                 spec=spec,
-                params=self.scenario.params_for(spec),
+                params=uav.params,
                 index=k,
                 sysid=k + 1,
                 vehicle_url=url,
@@ -725,8 +720,8 @@ class SitlHarness:
             for stale in (slot.agent_log, slot.truth_log):
                 stale.unlink(missing_ok=True)  # the agent's log appends
             doc = profile_document(
-                self.scenario,
-                spec,
+                self.origin,
+                uav,
                 vehicle_url=url,
                 radio_url=radio_url,
                 key_file=key_file,
