@@ -15,6 +15,7 @@ import numpy as np
 import numpy.typing as npt
 
 from swarm_agent.analysis.trajectory import Trajectory
+from swarm_agent.core.landing import areas
 from swarm_agent.core.params import BehaviourParams
 from swarm_agent.files import atomic_write_text
 
@@ -25,6 +26,7 @@ __all__ = [
     "UavSpec",
     "airborne_mask",
     "compute_metrics",
+    "landing_report",
     "mission_mask",
     "nearest_distances",
     "write_metrics",
@@ -338,6 +340,81 @@ def compute_metrics(
         "flocks": flocks,
         "airborne": airborne,
     }
+
+
+#: States from which a UAV has arrived at its last goal (``landing_report``).
+ARRIVED_STATES: frozenset[str] = frozenset({"AT_GOAL", "LANDING", "DONE"})
+
+
+def landing_report(
+    traj: Trajectory,
+    goals: Mapping[int, tuple[float, float]],
+    radius_m: float,
+    safety_distance_m: float,
+) -> dict[str, Any]:
+    """``landing_time_s`` and ``landing_areas`` of ``metrics.json`` (issue #19).
+
+    A landing area: the UAVs whose final goals (``goals``, id → north/east) lie within
+    ``radius_m`` of the goal of its lowest id (``core.landing.areas``; areas of two or
+    more). Per area, ``landing_time_s`` runs from the first sample at which one of its
+    UAVs has arrived (AT_GOAL, LANDING or DONE) to its last UAV's touch-down (the first
+    sample after its arrival at which it is no longer airborne, ``airborne_mask``); None
+    when one of them never touched down. ``pairs_under_safety`` counts the pairs of the
+    area (flock members too) that came closer than ``safety_distance_m`` while both were
+    airborne and one of them had arrived (hovering over its goal or pad, or landing),
+    ``min_distance_m`` the closest of them (None if there was no such instant). The
+    top-level ``landing_time_s`` is the longest of the areas' (None if any is None, or
+    there is no area).
+    """
+    t = traj.t_s
+    arrived = traj.in_states(ARRIVED_STATES)
+    air = airborne_mask(traj)
+    pos = traj.positions()
+    col = {u: c for c, u in enumerate(traj.uav_ids)}
+
+    def first(mask: BoolArray) -> int | None:
+        hits = np.flatnonzero(mask)
+        return int(hits[0]) if hits.size else None
+
+    rows: list[dict[str, Any]] = []
+    for centre, members in areas({u: goals[u] for u in traj.uav_ids}, radius_m):
+        cols = [col[u] for u in members]
+        arrivals: list[float] = []
+        downs: list[float] = []
+        for c in cols:
+            k = first(arrived[:, c])
+            if k is None:
+                continue
+            arrivals.append(float(t[k]))
+            k_down = first(~air[k:, c])
+            if k_down is not None:
+                downs.append(float(t[k + k_down]))
+        all_landed = len(downs) == len(cols)
+        t0 = min(arrivals) if arrivals else None
+        t1 = max(downs) if all_landed else None
+        i, j = np.triu_indices(len(cols), 1)
+        ci, cj = np.asarray(cols)[i], np.asarray(cols)[j]
+        d = _pair_distances(pos, air, ci, cj)
+        d = np.where(arrived[:, ci] | arrived[:, cj], d, np.inf)
+        minima = d.min(axis=0) if d.size else np.full(0, np.inf)
+        rows.append(
+            {
+                "centre_ne": [float(centre[0]), float(centre[1])],
+                "uavs": list(members),
+                "first_arrival_s": t0,
+                "last_touchdown_s": t1,
+                "landed": len(downs),
+                "all_landed": all_landed,
+                "landing_time_s": (
+                    round(t1 - t0, 3) if t0 is not None and t1 is not None else None
+                ),
+                "pairs_under_safety": int(np.count_nonzero(minima < safety_distance_m)),
+                "min_distance_m": _opt(minima.min()) if minima.size else None,
+            }
+        )
+    times = [r["landing_time_s"] for r in rows]
+    worst = max(times) if times and all(x is not None for x in times) else None
+    return {"landing_time_s": worst, "landing_areas": rows}
 
 
 _Item = TypeVar("_Item", UavSpec, UavOutcome)

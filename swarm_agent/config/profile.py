@@ -43,7 +43,12 @@ from swarm_agent.config.errors import (
     read_toml_file,
     show,
 )
-from swarm_agent.core.params import BEHAVIOUR_KEYS, PLANNER_NAMES, BehaviourParams
+from swarm_agent.core.params import (
+    BEHAVIOUR_KEYS,
+    LANDING_NAMES,
+    PLANNER_NAMES,
+    BehaviourParams,
+)
 
 #: UAV ids and flock numbers are small integers (they travel in every message).
 MAX_UAV_ID = 65535  # the wire carries 16-bit sender ids; 0 is the base station
@@ -176,6 +181,21 @@ class BehaviourKeys(ConfigModel):
             )
         return value
 
+    landing: str | None = None
+    """Where to land at a goal shared with others: "goal" (default: on the goal) or "pads"
+    (on a pad of its own around it, ``swarm_agent.core.landing``)."""
+
+    @field_validator("landing")
+    @classmethod
+    def _known_landing(cls, value: str | None) -> str | None:
+        if value is not None and value not in LANDING_NAMES:
+            raise PydanticCustomError(
+                "config_landing",
+                "must be one of {allowed} (got {got})",
+                {"allowed": ", ".join(f'"{n}"' for n in LANDING_NAMES), "got": show(value)},
+            )
+        return value
+
     @field_validator(*BEHAVIOUR_KEYS)
     @classmethod
     def _in_range(cls, value: float | None, info: ValidationInfo) -> float | None:
@@ -195,10 +215,12 @@ class BehaviourKeys(ConfigModel):
         return value
 
     def behaviour_overrides(self) -> dict[str, Any]:
-        """The behaviour keys that were set (numbers, and ``planner``)."""
+        """The behaviour keys that were set (numbers, ``planner`` and ``landing``)."""
         out: dict[str, Any] = {k: v for k in BEHAVIOUR_KEYS if (v := getattr(self, k)) is not None}
         if self.planner is not None:
             out["planner"] = self.planner
+        if self.landing is not None:
+            out["landing"] = self.landing
         return out
 
 

@@ -24,6 +24,7 @@ from swarm_agent.core.distances import braking_distance_m
 from swarm_agent.core.feedforward import feedforward_ne
 from swarm_agent.core.geo import Origin
 from swarm_agent.core.goal_block import GoalBlock, GoalBlockWatch
+from swarm_agent.core.landing import AreaMemory, PadAssignment, area_radius_m, assign
 from swarm_agent.core.lead import planning_lead_s, predicted_own
 from swarm_agent.core.mission import (
     Mission,
@@ -34,7 +35,7 @@ from swarm_agent.core.mission import (
 )
 from swarm_agent.core.mode_watch import ModeWatch
 from swarm_agent.core.neighbour_table import NeighbourTable, neighbour_state_from_flocam
-from swarm_agent.core.neighbours import Vec2, Vec3
+from swarm_agent.core.neighbours import NeighbourEstimate, OwnState, Vec2, Vec3
 from swarm_agent.core.params import BehaviourParams
 from swarm_agent.core.planner import Decision
 from swarm_agent.core.planners import plan as plan_decision
@@ -50,6 +51,9 @@ SILENT_HOLD_PERIODS = 10.0
 #: How fast a silent neighbour's uncertainty grows, as a share of this UAV's max speed
 #: per second of silence beyond one comm period (``NeighbourTable.estimates``).
 SILENT_GROWTH_SHARE = 0.5
+#: A pad that moved less than this (a centre re-decoded from a FLOCAM's goal) is not
+#: noted again, m.
+PAD_NOTE_M = 0.5
 #: Whether a neighbour reporting a worse GPS accuracy than this UAV's nominal one (a UAV
 #: in ALARM reports how far it may have drifted) is widened by the difference.
 WIDEN_BY_ACCURACY = True
@@ -201,6 +205,9 @@ class AgentCore(Generic[T]):
         self._gap_s = 0.0  # the longest silence of the flight controller in the current gap
         self._notes: list[Note] = []
         self._changed = False
+        self._area = AreaMemory()  # landing = "pads": who lands in this UAV's area
+        self._pad: PadAssignment | None = None
+        self._left_flock = False
 
     # ------------------------------------------------------------ read-outs
     def notes_to_log(self) -> list[Note]:
@@ -410,9 +417,15 @@ class AgentCore(Generic[T]):
             silent_growth_mps=SILENT_GROWTH_SHARE * self.params.max_speed_mps,
         )
         goal = self.mission.current_goal
+        if (
+            self.params.landing == "pads"
+            and self.cfg.land_at_end
+            and self.mission.goal_index == len(self.mission.goals) - 1
+        ):
+            goal, own, estimates = self._landing_pad(own, goal, estimates)
         d = plan_decision(own, goal, estimates, self.params, now)
         block = self.goal_watch.update(
-            now, goal, self.cfg.flock, estimates, d.arrived, d.goal_distance_m
+            now, goal, own.flock, estimates, d.arrived, d.goal_distance_m
         )
         if block is not None:
             self._on_goal_block(block, own.position_ne, now)
@@ -443,6 +456,55 @@ class AgentCore(Generic[T]):
             ),
         )
         return self.setpoint
+
+    def _landing_pad(
+        self, own: OwnState, goal: Vec2, estimates: list[NeighbourEstimate]
+    ) -> tuple[Vec2, OwnState, list[NeighbourEstimate]]:
+        """``landing = "pads"``, on the last leg: the goal, own state and neighbours to plan
+        with (``core/landing.py``). A flock member flies with its flock to the shared goal
+        until it is where the flock would have arrived (``max_flock_distance_m``), then on
+        its own to its pad; neighbours of the area are planned against at their pads, so
+        that the crowd guard's right of way acts only between UAVs that share a pad."""
+        p = self.params
+        self._area.update(((nb.id, nb.goal_ne) for nb in estimates), goal, area_radius_m(p))
+        a = assign(self.cfg.uav_id, goal, self._area.goals, p)
+        old = self._pad
+        if (
+            old is None
+            or (old.members, old.shared_with) != (a.members, a.shared_with)
+            or math.dist(old.pad, a.pad) > PAD_NOTE_M
+        ):
+            self._pad = a
+            if len(a.members) == 1:
+                why = "alone in the area: its own goal"
+            elif a.shared_with is not None:
+                why = f"more UAVs than pads: after uav {a.shared_with}, on its pad"
+            else:
+                why = f"rank {a.rank} of the ids announcing this area: pad {a.pad_index}"
+            self.note(
+                "info",
+                "landing_pad",
+                pad=[round(a.pad[0], 3), round(a.pad[1], 3)],
+                pad_index=a.pad_index,
+                rank=a.rank,
+                centre=[round(a.centre[0], 3), round(a.centre[1], 3)],
+                members=list(a.members),
+                shared_with=a.shared_with,
+                reason=why,
+            )
+        if own.flock != 0 and not self._left_flock:
+            if math.dist(own.position_ne, a.centre) > p.max_flock_distance_m:
+                return goal, own, estimates  # still flying with the flock to the shared goal
+            # Where the flock would have arrived: on to the pad alone, for good (a pad
+            # beyond that distance must not pull it back into the flock).
+            self._left_flock = True
+            self.note("info", "landing_leaves_flock", flock=own.flock, pad=list(a.pad))
+        by_id = a.pads_by_id
+        return (
+            a.pad,
+            replace(own, flock=0),
+            [replace(nb, goal_ne=by_id[nb.id]) if nb.id in by_id else nb for nb in estimates],
+        )
 
     def _on_goal_block(self, block: GoalBlock, position_ne: Vec2, now: float) -> None:
         action = self.cfg.safety.goal_blocked_action

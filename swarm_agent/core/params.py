@@ -28,6 +28,11 @@ BEHAVIOUR_KEYS: tuple[str, ...] = (
 #: the seed's force/torque rules (the default) and the two baselines of issue #15.
 PLANNER_NAMES: tuple[str, ...] = ("force-torque", "orca", "potential-field")
 
+#: Where a UAV lands at a goal it shares with others (behaviour key ``landing``, issue #19,
+#: ``swarm_agent.core.landing``): "goal" — on the goal itself, whoever is there (the seed's
+#: behaviour, the default); "pads" — on a pad of its own around the shared goal.
+LANDING_NAMES: tuple[str, ...] = ("goal", "pads")
+
 
 @dataclass(frozen=True, slots=True)
 class BehaviourParams:
@@ -68,6 +73,8 @@ class BehaviourParams:
     """Planner tick period."""
     planner: str = "force-torque"
     """Which planner decides (one of PLANNER_NAMES); not a number, so not in BEHAVIOUR_KEYS."""
+    landing: str = "goal"
+    """Where to land at a shared goal (one of LANDING_NAMES); not in BEHAVIOUR_KEYS either."""
 
     def __post_init__(self) -> None:
         if self.planner not in PLANNER_NAMES:
@@ -75,9 +82,14 @@ class BehaviourParams:
                 f"planner: must be one of {', '.join(repr(n) for n in PLANNER_NAMES)}, "
                 f"got {self.planner!r}"
             )
+        if self.landing not in LANDING_NAMES:
+            raise ValueError(
+                f"landing: must be one of {', '.join(repr(n) for n in LANDING_NAMES)}, "
+                f"got {self.landing!r}"
+            )
         for f in fields(self):
             value = getattr(self, f.name)
-            if value is None or f.name == "planner":
+            if value is None or f.name in ("planner", "landing"):
                 continue
             if not isinstance(value, int | float) or isinstance(value, bool):
                 raise ValueError(f"{f.name}: expected a number, got {value!r}")

@@ -17,13 +17,14 @@ from typing import Any
 
 import numpy as np
 
-from swarm_agent.analysis.metrics import UavOutcome, UavSpec, compute_metrics
+from swarm_agent.analysis.metrics import UavOutcome, UavSpec, compute_metrics, landing_report
 from swarm_agent.analysis.outputs import write_run_outputs
 from swarm_agent.analysis.trajectory import Trajectory, TrajectoryRecorder
 from swarm_agent.config.plan import plan_run
 from swarm_agent.config.scenario import Scenario, load_scenario
 from swarm_agent.core import messages as msg
 from swarm_agent.core.geo import Origin
+from swarm_agent.core.landing import area_radius_m
 from swarm_agent.core.mission import MissionState
 from swarm_agent.experiments.faults import FaultPlan
 from swarm_agent.radios.base import Radio
@@ -266,6 +267,16 @@ async def simulate(
     for u, row in zip(uavs, metrics["uavs"], strict=True):
         row["ideal_time_s"] = round(ideal_time_s(u.start_ne, u.goals_ne, u.params), 4)
     metrics["timed_out"] = timed_out
+    if scenario.defaults.landing is not None or any(u.landing is not None for u in scenario.uavs):
+        # Only where the scenario names a landing (issue #19): other runs stay as they were.
+        metrics.update(
+            landing_report(
+                traj,
+                {u.id: u.goals_ne[-1] for u in uavs},
+                max(area_radius_m(u.params) for u in uavs),
+                max(u.params.safety_distance_m for u in uavs),
+            )
+        )
     metrics["alarms"] = {str(r.uav_id): r.alarm_reason for r in results if r.alarm_reason}
     metrics["goal_blocked"] = {
         str(r.uav_id): round(r.goal_blocked_s, 3) for r in results if r.goal_blocked_s is not None

@@ -368,3 +368,14 @@ def test_a_setting_the_agent_would_not_honour_is_refused(profile_dir: Path) -> N
     assert [i.field for i in err.issues] == ["safety.land_on_shutdown"]
     assert "not supported" in str(err)
     assert load_profile(write(profile_dir, profile_text(safety="land_on_shutdown = true\n")))
+
+
+def test_landing_key_reaches_behaviour_params_and_names_the_allowed_values(
+    profile_dir: Path,
+) -> None:
+    assert load_profile(write(profile_dir, profile_text())).behaviour_params().landing == "goal"
+    text = profile_text(behaviour='landing = "pads"\n')
+    assert load_profile(write(profile_dir, text)).behaviour_params().landing == "pads"
+    err = error_of(profile_dir, profile_text(behaviour='landing = "spiral"\n'))
+    assert [i.field for i in err.issues] == ["behaviour.landing"]
+    assert '"goal", "pads"' in err.issues[0].message and '"spiral"' in err.issues[0].message
