@@ -3,6 +3,7 @@ given times; setpoints, FLOCAMs, ALARM reasons, endings and log notes out."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -18,7 +19,7 @@ from swarm_agent.core.agent_core import (
 from swarm_agent.core.agent_rules import CLOCK_CHECK_MIN_REJECTED
 from swarm_agent.core.geo import Origin
 from swarm_agent.core.mission import AlarmCause, MissionEvent, MissionState
-from swarm_agent.core.neighbours import Vec2, Vec3
+from swarm_agent.core.neighbours import OwnState, Vec2, Vec3
 from swarm_agent.core.params import BehaviourParams
 
 S, E = MissionState, MissionEvent
@@ -390,3 +391,67 @@ def test_the_alarm_beacon_lasts_while_the_uav_may_be_airborne() -> None:
     c.on_telemetry(Telem(time_s=2.0, in_air=False), 2.0)
     assert not c.beacon_needed(2.0)
     assert c.beacon_needed(2.0 + 5.0)  # that news went stale: it may have taken off again
+
+
+def _goal_flocam(sender: int, wall: float, north_m: float, east_m: float, goal: Vec2) -> bytes:
+    lat, lon, alt = ORIGIN.to_geodetic(north_m, east_m, -10.0)
+    glat, glon, _ = ORIGIN.to_geodetic(goal[0], goal[1], -10.0)
+    m = msg.Flocam(
+        sender_id=sender,
+        message_id=1,
+        timestamp_s=wall,
+        lat_deg=lat,
+        lon_deg=lon,
+        alt_amsl_m=alt,
+        goal_lat_deg=glat,
+        goal_lon_deg=glon,
+        gps_hacc_m=1.0,
+        mission_state=int(S.FLYING),
+    )
+    return msg.encode(m, KEYRING)
+
+
+def test_landing_on_pads_plans_to_its_pad_announces_the_shared_goal_and_keeps_it() -> None:
+    from swarm_agent.core.landing import pads
+
+    goal = (30.0, 0.0)
+    params = PARAMS.replace(landing="pads")
+    c = core_in(S.FLYING, Settings(uav_id=3, params=params, goals_ne=(goal,)))
+    for sender in (1, 2):  # far off to the east, both announcing the same goal
+        c.on_frame(_goal_flocam(sender, WALL0, 0.0, 80.0 + 20.0 * sender, goal), 0.0, WALL0)
+    c.on_telemetry(Telem(), 0.0)
+    c.plan(0.0)
+    pad = pads(goal, params)[2]  # rank 2 of ids 1, 2, 3 (about UAV 1's goal as decoded: ±1 cm)
+    assert c.decision is not None
+    assert c.decision.goal_distance_m == pytest.approx(math.dist((0.0, 0.0), pad), abs=0.05)
+    (note,) = [n for n in c.notes_to_log() if n.event == "landing_pad"]
+    assert note.fields["members"] == [1, 2, 3] and note.fields["pad_index"] == 2
+    f = c.flocam(0.0, WALL0)
+    glat, glon, _ = ORIGIN.to_geodetic(goal[0], goal[1], -10.0)
+    assert f is not None and (f.goal_lat_deg, f.goal_lon_deg) == (glat, glon)
+    # Both fall silent and expire: the pad stays (their pads stay theirs).
+    c.expire(1000.0)
+    assert not c.table.estimates(OwnState(3, (0.0, 0.0), (0.0, 0.0)), 1000.0, 1.0)
+    c.on_telemetry(Telem(time_s=1000.0), 1000.0)
+    c.plan(1000.0)
+    assert c.decision is not None
+    assert c.decision.goal_distance_m == pytest.approx(math.dist((0.0, 0.0), pad), abs=0.05)
+    assert not [n for n in c.notes_to_log() if n.event == "landing_pad"]
+
+
+def test_a_flock_member_leaves_its_flock_for_its_pad_for_good() -> None:
+    goal = (0.0, 0.0)
+    params = PARAMS.replace(landing="pads")
+    c = core_in(S.FLYING, Settings(uav_id=2, params=params, goals_ne=(goal,), flock=1))
+    c.on_telemetry(Telem(position_ned=(-30.0, 0.0, -10.0)), 0.0)
+    c.plan(0.0)
+    assert c.decision is not None and c.decision.flocking  # far out: with the flock
+    near = params.max_flock_distance_m - 1.0
+    c.on_telemetry(Telem(time_s=1.0, position_ned=(-near, 0.0, -10.0)), 1.0)
+    c.plan(1.0)
+    assert not c.decision.flocking
+    assert [n.event for n in c.notes_to_log()].count("landing_leaves_flock") == 1
+    # Pulled back out beyond that distance, it still flies alone to its pad.
+    c.on_telemetry(Telem(time_s=2.0, position_ned=(-30.0, 0.0, -10.0)), 2.0)
+    c.plan(2.0)
+    assert not c.decision.flocking
