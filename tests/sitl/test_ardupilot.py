@@ -1,8 +1,8 @@
 """ArduCopter over MAVSDK: the autopilot dialects, finding an ArduPilot SITL build (and
 saying why there is none), the ``arducopter`` command line — then, against a real
 ArduCopter SITL build (skipped, with the reason, without one): ca2 at 2 m/s on two
-instances, a killed agent (its ArduCopter holds at the last target) and a killed
-ArduCopter (its agent → ALARM)."""
+instances, a killed agent (its ArduCopter holds at the last target, or with the GCS
+failsafe leaves GUIDED). A killed ArduCopter (its agent → ALARM) is in test_sitl_faults.py."""
 
 from __future__ import annotations
 
@@ -251,43 +251,6 @@ async def test_ca2_on_two_arducopters_reaches_the_goals_turning_right(tmp_path: 
     truth = [json.loads(x) for x in (tmp_path / "truth" / "uav1.jsonl").read_text().splitlines()]
     states = [r for r in truth if r.get("kind") == "state"]  # beside statustext records
     assert any(r["mode"] == "OFFBOARD" and r["down_m"] < -3.0 for r in states)
-
-
-@pytest.mark.sitl
-@pytest.mark.ardupilot
-@needs_build
-async def test_killed_arducopter_sends_its_agent_to_alarm(tmp_path: Path) -> None:
-    async with harness(tmp_path) as h:
-        await h.launch()
-        await h.start_mission()
-
-        def under_way() -> bool:
-            p1, p2 = h.position(1), h.position(2)
-            return (
-                p1 is not None
-                and p2 is not None
-                and p1[0] - p2[0] > 10.0
-                and flying(h, 1)
-                and flying(h, 2)
-            )
-
-        assert await h.wait_for(under_way, 60.0), h.states()
-        killed_s = asyncio.get_running_loop().time()
-        h.kill_autopilot(1)
-        assert await h.wait_for(lambda: h.states()[1] == "ALARM", 15.0), h.states()
-        reason = h.slot(1).agent_track.alarm_reason or ""
-        assert "link" in reason or "telemetry" in reason, reason
-        alarm_s = next(t for t, st in h.slot(1).agent_track.transitions if st == "ALARM")
-        print(f"\nALARM {alarm_s - killed_s:.2f} s after the kill: {reason}")
-        run = await h.finish()
-    m = run.metrics
-    assert m["final_states"] == {"1": "ALARM", "2": "DONE"}
-    assert m["exit_codes"]["1"]["agent"] == 1
-    assert m["exit_codes"]["1"]["autopilot"] == -9
-    assert "2" not in m["alarms"]
-    uav2 = next(u for u in m["uavs"] if u["id"] == 2)
-    assert uav2["reached_goal"]
-    assert min_true_distance(run.trajectory) >= SAFETY_M
 
 
 @pytest.mark.sitl

@@ -15,6 +15,7 @@ import pytest
 from sitl_flights import CA2, SAFETY_M, flying, min_true_distance
 
 from swarm_agent.config.scenario import load_scenario
+from swarm_agent.sitl.ardupilot import ardupilot_unavailable_reason
 from swarm_agent.sitl.harness import FC_PREFIX, SitlHarness, SitlOptions
 from swarm_agent.sitl.px4 import px4_unavailable_reason
 
@@ -30,6 +31,21 @@ AUTOPILOTS = [
         ],
     ),
 ]
+#: A killed autopilot is ALARM on every autopilot; a killed agent differs (ArduCopter
+#: holds its last target in GUIDED: tests/sitl/test_ardupilot.py).
+KILLED_AUTOPILOT = [
+    *AUTOPILOTS,
+    pytest.param(
+        "ardupilot",
+        marks=[
+            pytest.mark.ardupilot,
+            pytest.mark.skipif(
+                ardupilot_unavailable_reason() is not None,
+                reason=str(ardupilot_unavailable_reason()),
+            ),
+        ],
+    ),
+]
 
 
 def harness(autopilot: str, out: Path) -> SitlHarness:
@@ -38,7 +54,7 @@ def harness(autopilot: str, out: Path) -> SitlHarness:
 
 
 @pytest.mark.sitl
-@pytest.mark.parametrize("autopilot", AUTOPILOTS)
+@pytest.mark.parametrize("autopilot", KILLED_AUTOPILOT)
 async def test_killed_autopilot_sends_its_agent_to_alarm(autopilot: str, tmp_path: Path) -> None:
     async with harness(autopilot, tmp_path) as h:
         await h.launch()
@@ -58,11 +74,14 @@ async def test_killed_autopilot_sends_its_agent_to_alarm(autopilot: str, tmp_pat
                 and flying(h, 2)
             )
 
-        assert await h.wait_for(under_way, 30.0), h.states()
+        assert await h.wait_for(under_way, 60.0), h.states()  # ArduCopter: EKF ≈ 40 s
+        killed_s = asyncio.get_running_loop().time()
         h.kill_autopilot(1)
         assert await h.wait_for(lambda: h.states()[1] == "ALARM", 15.0), h.states()
         reason = h.slot(1).agent_track.alarm_reason or ""
         assert "link" in reason or "telemetry" in reason, reason
+        alarm_s = next(t for t, st in h.slot(1).agent_track.transitions if st == "ALARM")
+        print(f"\n{autopilot}: ALARM {alarm_s - killed_s:.2f} s after the kill: {reason}")
         assert flying(h, 2)
         run = await h.finish()
     m = run.metrics
