@@ -4,7 +4,6 @@ Every model is a plain object stepped by an explicit ``dt``; none reads a clock,
 sleeps or does I/O, and all randomness comes from a ``numpy.random.Generator``
 passed in, so a seed fixes a run. State is held in numpy arrays, one row per
 vehicle, so a step costs the same few array operations for 4 or 1000 vehicles.
-May import numpy and ``swarm_agent.core``; nothing else of the package.
 """
 
 from __future__ import annotations

@@ -18,8 +18,6 @@ and the observer never asks) and what ``--param`` adds.
 
 The trajectory of an ArduPilot run is ArduCopter's own position estimate as it
 reports it (GLOBAL_POSITION_INT on SERIAL1); MAVSDK reports GUIDED as OFFBOARD.
-
-May import ``swarm_agent.vehicles.ardupilot`` (plain data) and the standard library.
 """
 
 from __future__ import annotations

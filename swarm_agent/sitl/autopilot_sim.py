@@ -61,8 +61,6 @@ system-wide CLOCK_MONOTONIC with the default loop, so logs of several processes 
 machine share a time base): ``{"kind": "state", ...}`` at 10 Hz (position, velocity,
 mode, armed, in_air), ``{"kind": "setpoint", ...}`` per received setpoint (for the
 setpoint rate) and ``{"kind": "event", ...}`` on mode changes.
-
-May import MAVSDK, numpy, ``swarm_agent.core`` and ``swarm_agent.sim.models``.
 """
 
 from __future__ import annotations

@@ -36,12 +36,6 @@ Children run in their own sessions (a terminal's Ctrl-C reaches only the harness
 which then stops them in order: agents first, so they can land, then autopilots),
 die with the harness (``PR_SET_PDEATHSIG``) and are always stopped — SIGTERM, then
 SIGKILL — when the run ends, however it ends.
-
-May import the standard library, numpy, ``swarm_agent.core``, ``swarm_agent.config``,
-``swarm_agent.radios``, ``swarm_agent.runtime`` (keys, base station),
-``swarm_agent.sim`` (metrics, trajectory, figures), ``swarm_agent.config.toml_out``,
-``swarm_agent.sitl.px4`` and ``swarm_agent.sitl.ardupilot``; never the agent itself (it
-runs in its own processes).
 """
 
 from __future__ import annotations

@@ -37,8 +37,6 @@ leak in.
 The trajectory of a PX4 run is PX4's own position estimate as it reports it over
 MAVLink (GLOBAL_POSITION_INT), not SIH's hidden ground truth; setpoints sent to PX4 are
 not visible on its GCS link, so a PX4 run has no autopilot-side setpoint statistics.
-
-May import MAVSDK (lazily), ``swarm_agent.core`` and the standard library.
 """
 
 from __future__ import annotations

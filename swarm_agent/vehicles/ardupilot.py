@@ -2,8 +2,6 @@
 as plain data and pure functions: which autopilot a link leads to, the custom mode that
 is "offboard", the speed-limit parameter and its unit, and the telemetry ArduCopter
 must be asked for.
-
-May import the standard library only.
 """
 
 from __future__ import annotations

@@ -44,8 +44,6 @@ HEARTBEAT; ``Telemetry.mode_report_s`` says when the last heartbeat arrived.
 ``wait_ready`` waits for MAVSDK's "global position ok" and "home position ok" and for the
 home position itself; not for its "armable", which needs PX4's pre-arm bit in SYS_STATUS
 (arming itself is the pre-arm check that counts).
-
-May import MAVSDK and ``swarm_agent.core``.
 """
 
 from __future__ import annotations
