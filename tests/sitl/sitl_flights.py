@@ -25,3 +25,16 @@ def min_true_distance(traj: Any) -> float:
 
 def flying(h: SitlHarness, uav: int) -> bool:
     return h.states()[uav] == "FLYING"
+
+
+def passed_each_other(h: SitlHarness, *, both_flying: bool = False) -> bool:
+    """After ca2's encounter: UAV 1 (northbound) more than 10 m north of UAV 2 and still in
+    its mission (and UAV 2 too, with ``both_flying``)."""
+    p1, p2 = h.position(1), h.position(2)
+    return (
+        p1 is not None
+        and p2 is not None
+        and p1[0] - p2[0] > 10.0
+        and flying(h, 1)
+        and (not both_flying or flying(h, 2))
+    )

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from sitl_flights import CA2, SAFETY_M, flying, min_true_distance
+from sitl_flights import CA2, SAFETY_M, flying, min_true_distance, passed_each_other
 
 from swarm_agent.cli import main
 from swarm_agent.config.profile import load_profile_text
@@ -267,11 +267,7 @@ async def test_killed_agent_leaves_its_arducopter_holding_at_the_last_target(
         await h.launch()
         await h.start_mission()
 
-        def passed() -> bool:
-            p1, p2 = h.position(1), h.position(2)
-            return p1 is not None and p2 is not None and p1[0] - p2[0] > 10.0 and flying(h, 1)
-
-        assert await h.wait_for(passed, 60.0), h.states()
+        assert await h.wait_for(lambda: passed_each_other(h), 60.0), h.states()
         killed_s = loop.time()
         h.kill_agent(1)
         truth = h.slot(1).truth
@@ -322,11 +318,7 @@ async def test_killed_agent_with_the_gcs_failsafe_leaves_guided(tmp_path: Path) 
         await h.launch()
         await h.start_mission()
 
-        def passed() -> bool:
-            p1, p2 = h.position(1), h.position(2)
-            return p1 is not None and p2 is not None and p1[0] - p2[0] > 10.0 and flying(h, 1)
-
-        assert await h.wait_for(passed, 60.0), h.states()
+        assert await h.wait_for(lambda: passed_each_other(h), 60.0), h.states()
         killed_s = loop.time()
         h.kill_agent(1)
         truth = h.slot(1).truth

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from sitl_flights import CA2, SAFETY_M, flying, min_true_distance
+from sitl_flights import CA2, SAFETY_M, flying, min_true_distance, passed_each_other
 
 from swarm_agent.config.scenario import load_scenario
 from swarm_agent.sitl.ardupilot import ardupilot_unavailable_reason
@@ -60,21 +60,11 @@ async def test_killed_autopilot_sends_its_agent_to_alarm(autopilot: str, tmp_pat
         await h.launch()
         await h.start_mission()
 
-        def under_way() -> bool:
-            # After the encounter, far from UAV 2's goal (UAV 1's start): UAV 1's beacon
-            # goes on saying it is there, widened by how far it may have gone, for the
-            # rest of the run, and a goal within the widened risk zone (safety + reaction
-            # + uncertainty, ≈ 20 m) of a hovering UAV is never free (the planner orbits it).
-            p1, p2 = h.position(1), h.position(2)
-            return (
-                p1 is not None
-                and p2 is not None
-                and p1[0] - p2[0] > 10.0
-                and flying(h, 1)
-                and flying(h, 2)
-            )
-
-        assert await h.wait_for(under_way, 60.0), h.states()  # ArduCopter: EKF ≈ 40 s
+        # After the encounter, far from UAV 2's goal (UAV 1's start): UAV 1's beacon goes on
+        # saying it is there, widened by how far it may have gone, for the rest of the run,
+        # and a goal within the widened risk zone (safety + reaction + uncertainty, ≈ 20 m)
+        # of a hovering UAV is never free (the planner orbits it). ArduCopter: EKF ≈ 40 s.
+        assert await h.wait_for(lambda: passed_each_other(h, both_flying=True), 60.0), h.states()
         killed_s = asyncio.get_running_loop().time()
         h.kill_autopilot(1)
         assert await h.wait_for(lambda: h.states()[1] == "ALARM", 15.0), h.states()
@@ -104,13 +94,9 @@ async def test_killed_agent_leaves_its_uav_holding_and_the_other_flies_on(
         await h.launch()
         await h.start_mission()
 
-        def passed() -> bool:
-            # Kill after the encounter: a UAV whose agent is gone stops broadcasting, and
-            # nobody can avoid what it cannot hear (non-cooperative traffic is out of scope).
-            p1, p2 = h.position(1), h.position(2)
-            return p1 is not None and p2 is not None and p1[0] - p2[0] > 10.0 and flying(h, 1)
-
-        assert await h.wait_for(passed, 60.0), h.states()
+        # Kill after the encounter: a UAV whose agent is gone stops broadcasting, and
+        # nobody can avoid what it cannot hear (non-cooperative traffic is out of scope).
+        assert await h.wait_for(lambda: passed_each_other(h), 60.0), h.states()
         killed_s = loop.time()
         h.kill_agent(1)
         truth = h.slot(1).truth
