@@ -44,6 +44,10 @@ class AutopilotDialect:
     when its position controller starts, so a new limit needs the command as well."""
     mode_before_arm: bool
     """Enter the offboard mode before arming (ArduCopter arms and takes off in GUIDED)."""
+    velocity_feedforward: bool
+    """Send the agent's velocity feed-forward with each position setpoint (PX4 adds it
+    to its position loop's output; ArduCopter's GUIDED holds ``WPNAV_SPEED`` without it:
+    1.96–1.99 m/s measured at 2)."""
     stream_rates_hz: Mapping[int, float] = field(default_factory=dict)
     """REQUEST_DATA_STREAM rates to ask for on connect (ArduCopter sends no telemetry on
     a link until asked: its ``MAVn_*`` stream rates default to 0)."""
@@ -59,6 +63,7 @@ PX4 = AutopilotDialect(
     speed_param_per_mps=1.0,
     change_speed_command=False,
     mode_before_arm=False,
+    velocity_feedforward=True,
 )
 
 ARDUCOPTER = AutopilotDialect(
@@ -68,6 +73,7 @@ ARDUCOPTER = AutopilotDialect(
     speed_param_per_mps=100.0,
     change_speed_command=True,
     mode_before_arm=True,
+    velocity_feedforward=False,
     stream_rates_hz={
         MAV_DATA_STREAM_EXTENDED_STATUS: 2.0,  # SYS_STATUS, GPS_RAW_INT, EXTENDED_SYS_STATE
         MAV_DATA_STREAM_POSITION: 10.0,  # GLOBAL_POSITION_INT, LOCAL_POSITION_NED

@@ -31,8 +31,8 @@ once a second, by a background task so the setpoint call stays cheap.
 ``speed_limit=False`` turns this off. On PX4 the setpoint carries the agent's horizontal
 velocity feed-forward (``vx``, ``vy``; see ``core.feedforward``), which PX4 adds to its
 position loop's output so that the UAV holds the set speed; ``velocity_feedforward=False``
-sends position only, and ArduCopter is always sent position only (its GUIDED position
-controller holds ``WPNAV_SPEED`` without one: 1.96–1.99 m/s measured at 2).
+sends position only, as every autopilot whose dialect says so does
+(``AutopilotDialect.velocity_feedforward``: ArduCopter).
 
 Link health. The link is lost when MAVSDK reports the system disconnected (no
 heartbeat for about 3 s) or when no position has arrived for ``link_timeout_s``; then
@@ -621,7 +621,7 @@ class MavsdkVehicle:
         if len(velocity_ne) != 2 or not all(math.isfinite(c) for c in velocity_ne):
             raise ValueError(f"feed-forward must be 2 finite numbers (NE), got {velocity_ne!r}")
         self._require_link("setpoint")
-        ff = self.velocity_feedforward and self.dialect.name == "px4"
+        ff = self.velocity_feedforward and self.dialect.velocity_feedforward
         vn, ve = velocity_ne if ff else (0.0, 0.0)
         lat, lon, alt = self.origin.to_geodetic(*position_ned)
         now = self._now()
