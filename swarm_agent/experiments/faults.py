@@ -14,13 +14,11 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 import numpy.typing as npt
-from pydantic import TypeAdapter, ValidationError
 
 from swarm_agent.analysis.metrics import UavOutcome, UavSpec, compute_metrics
 from swarm_agent.analysis.trajectory import Trajectory
-from swarm_agent.config.errors import from_validation_error
+from swarm_agent.config.fault_option import parse_fault_option
 from swarm_agent.config.scenario import (
-    FAULT_KINDS,
     FaultBurst,
     FaultClockSkew,
     FaultDuplicate,
@@ -56,7 +54,6 @@ __all__ = [
     "InjectedFault",
     "airborne_mask",
     "charge_time",
-    "parse_fault_option",
     "url_fault_radio",
 ]
 
@@ -69,7 +66,6 @@ MONITOR_PERIOD_S = 0.05
 
 _RADIO_KINDS = (FaultLoss, FaultBurst, FaultLatency, FaultDuplicate, FaultReorder, FaultSilent)
 _VEHICLE_KINDS = (FaultGpsGlitch, FaultStaleTelemetry, FaultTaskRaise)
-_RADIO_KIND_NAMES = frozenset(("loss", "burst", "latency", "duplicate", "reorder", "silent"))
 
 
 class InjectedFault(RuntimeError):
@@ -672,56 +668,6 @@ class FaultyVehicle:
             yield t
 
 
-_ADAPTER: TypeAdapter[list[FaultSpec]] = TypeAdapter(list[FaultSpec])
-
-
-def _option_value(text: str) -> Any:
-    low = text.strip().lower()
-    if low in ("true", "false"):
-        return low == "true"
-    for cast in (int, float):
-        try:
-            return cast(text)
-        except ValueError:
-            pass
-    return text.strip()
-
-
-def parse_fault_option(
-    text: str, source: str = "fault option", *, uav: int | None = None
-) -> list[FaultSpec]:
-    """``KIND:KEY=VALUE,KEY=VALUE;KIND:...`` (e.g. a radio URL's ``fault=`` value) →
-    fault specs; ``ValueError`` naming the fault and the field on bad input. ``uav``:
-    the UAV the option belongs to, the default of the radio faults' ``uav`` field."""
-    specs: list[FaultSpec] = []
-    for n, part in enumerate(p for p in text.split(";") if p.strip()):
-        kind, _, rest = part.partition(":")
-        kind = kind.strip()
-        if kind not in FAULT_KINDS:
-            raise ValueError(
-                f"{source}: fault[{n}].kind: unknown fault kind {kind!r} "
-                f"(one of {', '.join(FAULT_KINDS)})"
-            )
-        table: dict[str, Any] = {"kind": kind}
-        if uav is not None and kind in _RADIO_KIND_NAMES:
-            table["uav"] = uav
-        for item in (i for i in rest.split(",") if i.strip()):
-            key, eq, value = item.partition("=")
-            if not eq or not key.strip():
-                raise ValueError(f"{source}: fault[{n}]: expected KEY=VALUE, got {item!r}")
-            table[key.strip()] = _option_value(value)
-        try:
-            specs += _ADAPTER.validate_python([table])
-        except ValidationError as exc:
-            err = from_validation_error(source, exc, drop=FAULT_KINDS)
-            lines = [
-                f"{source}: fault[{n}]{i.field.removeprefix('[0]')}: {i.message}"
-                for i in err.issues
-            ]
-            raise ValueError("\n".join(lines)) from None
-    return specs
-
-
 def url_fault_radio(
     inner: Radio, text: str, *, node_id: int, seed: int = 0, source: str = "radio URL"
 ) -> FaultyRadio:
@@ -733,13 +679,7 @@ def url_fault_radio(
     a fault with ``at_s`` on a radio no agent uses never starts), others from the start.
     The random draws come from ``seed``. ``ValueError`` names a bad or unsupported fault.
     """
-    specs = parse_fault_option(text, source, uav=node_id if node_id >= 1 else None)
-    for n, spec in enumerate(specs):
-        if spec.kind not in _RADIO_KIND_NAMES:
-            raise ValueError(
-                f"{source}: fault[{n}].kind: {spec.kind!r} is not a radio fault (on a radio "
-                f"URL: {', '.join(sorted(_RADIO_KIND_NAMES))})"
-            )
+    specs = parse_fault_option(text, source, uav=node_id if node_id >= 1 else None, on="radio")
     if not specs:
         raise ValueError(f"{source}: fault= names no fault")
     plan = FaultPlan(specs, seed)
@@ -747,3 +687,4 @@ def url_fault_radio(
     if not isinstance(radio, FaultyRadio):  # every fault was for another UAV's receiver
         raise ValueError(f"{source}: no fault applies to node {node_id} (check their uav=)")
     return radio
+

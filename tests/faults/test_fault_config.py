@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 
 from swarm_agent.config import ConfigError, load_scenario, load_scenario_text
+from swarm_agent.config.fault_option import parse_fault_option
 from swarm_agent.config.scenario import FAULT_KINDS, FaultBurst, FaultLoss, FaultStarve
-from swarm_agent.experiments.faults import parse_fault_option
 from swarm_agent.experiments.sweep import load_grid
 
 ROOT = Path(__file__).resolve().parents[2]
