@@ -8,6 +8,7 @@ from types import ModuleType
 from typing import TYPE_CHECKING
 from urllib.parse import parse_qsl, urlencode, urlsplit, urlunsplit
 
+from swarm_agent.config.fault_option import parse_fault_option
 from swarm_agent.radios.base import Radio, RadioError
 from swarm_agent.radios.url import integer
 
@@ -106,8 +107,11 @@ def open_plain(
 
 
 def check_radio_url(url: str) -> str:
-    """``url`` if a radio could be made from it (nothing is opened); else ValueError (or
-    RadioError when its driver is not available) saying what is wrong."""
-    inner, _, _ = split_fault_options(url)
+    """``url`` if a radio could be made from it (nothing is opened), its fault options
+    included; else ValueError (or RadioError when its driver is not available) saying
+    what is wrong."""
+    inner, faults, _ = split_fault_options(url)
     open_plain(inner, node_id=1, mem_media={})
+    if faults:  # the node id is known only when opened: 1 stands in for it
+        parse_fault_option(faults, f"radio URL {url!r}", uav=1, on="radio")
     return url

@@ -166,6 +166,10 @@ def test_missing_sections_are_named(profile_dir: Path) -> None:
         ("radio", "xbee:///dev/ttyUSB0?baud=fast", "baud must be a positive integer"),
         ("radio", "mem://", "expected mem://NAME"),
         ("radio", "udp-broadcast://:47000?colour=red", "unknown option 'colour'"),
+        # Fault options are checked on load, before anything connects.
+        ("radio", "udp-broadcast://:47000?fault=jam:p=1", "unknown fault kind 'jam'"),
+        ("radio", "udp-broadcast://:47000?fault=stale_telemetry:at_s=1", "not a radio fault"),
+        ("radio", "udp-broadcast://:47000?loss=1.5", "fault[0].p: must be <= 1"),
     ],
 )
 def test_bad_urls_are_named(profile_dir: Path, section: str, url: str, fragment: str) -> None:
@@ -190,6 +194,8 @@ def test_unknown_scheme_lists_the_known_ones(profile_dir: Path) -> None:
         ("udpin://0.0.0.0:14540", "udp-multicast://239.255.0.1:47000"),
         ("tcp://127.0.0.1:5760", "xbee:///dev/ttyUSB0?baud=115200"),
         ("serial:///dev/ttyACM0:921600", "xbee:///dev/ttyUSB0"),
+        ("udp://:14540", "udp-broadcast://:47000?loss=0.3&latency=0.5"),
+        ("tcp://127.0.0.1:5760", "mem://x?fault=silent:at_s=3"),
     ],
 )
 def test_good_urls_are_accepted(profile_dir: Path, vehicle: str, radio: str) -> None:
