@@ -52,7 +52,11 @@ def run(args: argparse.Namespace) -> int:
         if args.quiet:
             cfg = replace(cfg, logging=replace(cfg.logging, console=False))
         vehicle = open_vehicle(
-            profile.vehicle.url, cfg.origin, cfg.params, autopilot=profile.vehicle.autopilot
+            profile.vehicle.url,
+            cfg.origin,
+            cfg.params,
+            autopilot=profile.vehicle.autopilot,
+            uav_id=cfg.uav_id,
         )
         radio = open_radio(profile.radio.url, node_id=cfg.uav_id)
     except (ConfigError, KeyFileError, ValueError) as exc:
@@ -74,9 +78,10 @@ async def _fly(cfg: AgentConfig, vehicle: Vehicle, radio: Radio, keyring: Keyrin
     from swarm_agent.runtime.agent import Agent
 
     agent = Agent(cfg, vehicle, radio, keyring, wall=time.time)
-    plan = getattr(radio, "plan", None)  # a radio URL with fault options
-    if plan is not None:
-        plan.attach([agent])  # their at_s counts from this agent's mission start
+    for faulty in (radio, vehicle):
+        plan = getattr(faulty, "plan", None)  # a radio or vehicle URL with fault options
+        if plan is not None:
+            plan.attach([agent])  # their at_s counts from this agent's mission start
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(sig, agent.request_shutdown, f"signal {sig.name}")

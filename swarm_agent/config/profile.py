@@ -149,7 +149,8 @@ class VehicleSection(ConfigModel):
 
     url: Annotated[str, BeforeValidator(_if_str(check_vehicle_url))]
     """``sim://[?start=N,E]``, ``udp://:14540``, ``tcp://HOST:PORT`` or
-    ``serial:///dev/ttyACM0:921600`` (MAVSDK connection strings)."""
+    ``serial:///dev/ttyACM0:921600`` (MAVSDK connection strings); any may add the vehicle
+    faults ``?fault=KIND:KEY=VALUE,...`` (profiles/README.md)."""
     autopilot: Literal["auto", "px4", "ardupilot"] = "auto"
     """The flight controller's firmware: ``auto`` takes it from the heartbeat (ArduPilot
     → ArduCopter in GUIDED, else PX4 offboard); ignored for ``sim://``."""

@@ -55,6 +55,7 @@ __all__ = [
     "airborne_mask",
     "charge_time",
     "url_fault_radio",
+    "url_fault_vehicle",
 ]
 
 #: Seed-sequence tag of the fault streams (keeps them apart from the world's).
@@ -688,3 +689,28 @@ def url_fault_radio(
         raise ValueError(f"{source}: no fault applies to node {node_id} (check their uav=)")
     return radio
 
+
+def url_fault_vehicle(
+    inner: Vehicle,
+    text: str,
+    *,
+    uav_id: int,
+    origin: Origin,
+    seed: int = 0,
+    source: str = "vehicle url",
+) -> FaultyVehicle:
+    """``inner`` behind the vehicle faults of a URL's ``fault=`` text (``parse_fault_option``
+    form; only the vehicle kinds: gps_glitch, stale_telemetry, task_raise), all for UAV
+    ``uav_id``.
+
+    ``at_s`` counts from the mission start of the agents attached to ``vehicle.plan``
+    (``attach``; until one is attached and flying, no fault starts); ``origin`` turns a
+    glitch's NED shift into latitude/longitude. The random draws (a glitch's bearing when
+    none is given) come from ``seed``. ``ValueError`` names a bad or unsupported fault.
+    """
+    specs = parse_fault_option(text, source, uav=uav_id, on="vehicle")
+    if not specs:
+        raise ValueError(f"{source}: fault= names no fault")
+    vehicle = FaultPlan(specs, seed, origin=origin).vehicle(uav_id, inner)
+    assert isinstance(vehicle, FaultyVehicle)  # every fault is uav_id's
+    return vehicle

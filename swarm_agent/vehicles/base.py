@@ -8,6 +8,10 @@ from typing import Protocol, runtime_checkable
 
 from swarm_agent.core.neighbours import Vec2, Vec3
 
+#: Query options any vehicle URL may carry, whatever its driver: the faults to wrap the
+#: vehicle in (``drivers.fault_options`` reads them; each driver skips them).
+FAULT_OPTIONS = ("fault", "fault_seed")
+
 
 class VehicleError(Exception):
     """A command the vehicle refused or could not carry out, or a lost link."""

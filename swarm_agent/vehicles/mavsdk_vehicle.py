@@ -56,13 +56,14 @@ import math
 from collections.abc import AsyncIterator, Awaitable, Callable
 from dataclasses import dataclass
 from typing import Any
-from urllib.parse import parse_qs, urlsplit
+from urllib.parse import parse_qsl, urlsplit, urlunsplit
 
 from swarm_agent.core.geo import Origin
 from swarm_agent.core.neighbours import Vec2, Vec3
 from swarm_agent.core.params import BehaviourParams
 from swarm_agent.vehicles.ardupilot import PX4, AutopilotDialect, choose_dialect
-from swarm_agent.vehicles.base import Telemetry, VehicleError
+from swarm_agent.vehicles.base import FAULT_OPTIONS, Telemetry, VehicleError
+from swarm_agent.vehicles.drivers import fault_options
 
 log = logging.getLogger(__name__)
 
@@ -101,13 +102,15 @@ def mavsdk_url(url: str) -> str:
     ``udp://[host]:port`` (listen) → ``udpin://host:port`` (0.0.0.0 when no host);
     ``tcp://host:port`` → ``tcpout://host:port``; ``serial:///dev/ttyX?baud=N`` →
     ``serial:///dev/ttyX:N``; ``udpin``, ``udpout``, ``tcpin``, ``tcpout`` and
-    ``serial:///dev/ttyX:N`` pass unchanged.
+    ``serial:///dev/ttyX:N`` pass unchanged. The fault options (``FAULT_OPTIONS``) are
+    dropped (the factory wraps the vehicle in them); any other query option is an error.
     """
     parts = urlsplit(url)
     scheme = parts.scheme
+    options = _options(url, parts.query, ("baud",) if scheme == "serial" else ())
     if scheme in ("udpin", "udpout", "tcpin", "tcpout"):
         _require_port(url, scheme, parts.netloc)
-        return url
+        return urlunsplit(parts._replace(query=""))
     if scheme == "udp":
         host, port = _require_port(url, scheme, parts.netloc)
         return f"udpin://{host or '0.0.0.0'}:{port}"
@@ -125,18 +128,33 @@ def mavsdk_url(url: str) -> str:
             raise ConnectionUrlError(
                 f"vehicle url {url!r}: baud rate after ':' must be a positive integer"
             )
-        baud = parse_qs(parts.query).get("baud")
-        if baud:
-            if not _positive(baud[0]):
+        baud = options.get("baud")
+        if baud is not None:
+            if not _positive(baud):
                 raise ConnectionUrlError(
                     f"vehicle url {url!r}: baud rate must be a positive integer"
                 )
-            return f"serial://{path}:{baud[0]}"
+            return f"serial://{path}:{baud}"
         return f"serial://{path}"
     raise ConnectionUrlError(
         f"vehicle url {url!r}: unknown scheme {scheme!r} (expected udp, udpin, udpout, "
         "tcp, tcpin, tcpout or serial)"
     )
+
+
+def _options(url: str, query: str, known: tuple[str, ...]) -> dict[str, str]:
+    """The query options in ``known``; the fault options skipped, any other an error."""
+    options: dict[str, str] = {}
+    for key, value in parse_qsl(query, keep_blank_values=True):
+        if key in known:
+            options[key] = value
+        elif key not in FAULT_OPTIONS:
+            raise ConnectionUrlError(
+                f"vehicle url {url!r}: unknown option {key!r} (known: "
+                + ", ".join((*known, *FAULT_OPTIONS))
+                + ")"
+            )
+    return options
 
 
 def _positive(text: str) -> bool:
@@ -153,8 +171,11 @@ def _require_port(url: str, scheme: str, netloc: str) -> tuple[str, int]:
 
 
 def parse_url(url: str) -> str:
-    """The MAVSDK form of ``url`` (``mavsdk_url``): this driver's URL check."""
-    return mavsdk_url(url)
+    """The MAVSDK form of ``url`` (``mavsdk_url``), its fault options checked
+    (``drivers.fault_options``): this driver's URL check."""
+    form = mavsdk_url(url)
+    fault_options(url)
+    return form
 
 
 def open_url(

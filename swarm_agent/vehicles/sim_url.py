@@ -7,6 +7,8 @@ import math
 from typing import TypedDict
 from urllib.parse import parse_qsl, urlsplit
 
+from swarm_agent.vehicles.base import FAULT_OPTIONS
+
 #: The URL schemes of the ``sim://`` driver (``sim_driver``).
 SCHEMES = ("sim",)
 
@@ -39,7 +41,8 @@ def _integer(url: str, key: str, text: str) -> int:
 
 def parse_url(url: str) -> SimOptions:
     """``sim://?start=N,E&seed=S&gps=ideal|measured&id=K`` → its options; ValueError
-    saying what is wrong."""
+    saying what is wrong. The fault options (``FAULT_OPTIONS``) are skipped: the
+    driver checks them (``drivers.fault_options``)."""
     parts = urlsplit(url)
     if parts.scheme != "sim":
         raise ValueError(f"vehicle url {url!r}: not a sim:// URL")
@@ -65,9 +68,11 @@ def parse_url(url: str) -> SimOptions:
             options["gps"] = value
         elif key == "id":
             options["id"] = _integer(url, key, value)
-        else:
+        elif key not in FAULT_OPTIONS:
             raise ValueError(
-                f"vehicle url {url!r}: unknown option {key!r} (known: start, seed, gps, id)"
+                f"vehicle url {url!r}: unknown option {key!r} (known: start, seed, gps, id, "
+                + ", ".join(FAULT_OPTIONS)
+                + ")"
             )
     return options
 

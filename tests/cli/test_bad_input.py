@@ -42,6 +42,14 @@ def here(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     assert main(["keygen", str(tmp_path / "good.key")]) == 0
     profile = UAV1.read_text().replace('key_file = "fleet.key"', 'key_file = "missing.key"')
     (tmp_path / "profile_missing_key.toml").write_text(profile)
+    profile = UAV1.read_text().replace('key_file = "fleet.key"', 'key_file = "good.key"')
+    for name, url in (
+        ("vehicle_fault", "sim://?start=-10,-10&fault=gps_glitch:at_s=1"),
+        ("vehicle_radio_fault", "sim://?start=-10,-10&fault=loss:p=0.5"),
+    ):
+        (tmp_path / f"profile_{name}.toml").write_text(
+            profile.replace('url = "sim://?start=-10,-10"', f'url = "{url}"')
+        )
     return tmp_path
 
 
@@ -58,6 +66,14 @@ CASES: list[tuple[list[str], str, list[str]]] = [
     (["run", "--profile", "binary.toml"], "binary.toml: not UTF-8", []),
     (["run", "--profile", "afile"], "invalid TOML", []),
     (["run", "--profile", "profile_missing_key.toml"], "missing.key", []),
+    (["run", "--profile", "profile_vehicle_fault.toml"], "fault[0].jump_m: is required", []),
+    (
+        ["run", "--profile", "profile_vehicle_radio_fault.toml"],
+        "vehicle.url: vehicle url 'sim://?start=-10,-10&fault=loss:p=0.5': fault[0].kind: "
+        "'loss' is not a vehicle fault (on a vehicle URL: gps_glitch, stale_telemetry, "
+        "task_raise)",
+        [],
+    ),
     (["sim", CA2], "required: --out", []),
     (["sim", "--out", "o"], "required: scenario", ["o"]),
     (["sim", "missing.toml", "--out", "o"], "missing.toml: no such file", ["o"]),

@@ -167,6 +167,10 @@ def test_missing_sections_are_named(profile_dir: Path) -> None:
         ("radio", "mem://", "expected mem://NAME"),
         ("radio", "udp-broadcast://:47000?colour=red", "unknown option 'colour'"),
         # Fault options are checked on load, before anything connects.
+        ("vehicle", "sim://?fault=gps_glitch:at_s=1", "fault[0].jump_m: is required"),
+        ("vehicle", "udp://:14540?fault=loss:p=0.3", "'loss' is not a vehicle fault"),
+        ("vehicle", "udp://:14540?fault=stale_telemetry:at_s=-1", "fault[0].at_s: must be >= 0"),
+        ("vehicle", "udp://:14540?faults=stale_telemetry:at_s=1", "unknown option 'faults'"),
         ("radio", "udp-broadcast://:47000?fault=jam:p=1", "unknown fault kind 'jam'"),
         ("radio", "udp-broadcast://:47000?fault=stale_telemetry:at_s=1", "not a radio fault"),
         ("radio", "udp-broadcast://:47000?loss=1.5", "fault[0].p: must be <= 1"),
@@ -194,8 +198,11 @@ def test_unknown_scheme_lists_the_known_ones(profile_dir: Path) -> None:
         ("udpin://0.0.0.0:14540", "udp-multicast://239.255.0.1:47000"),
         ("tcp://127.0.0.1:5760", "xbee:///dev/ttyUSB0?baud=115200"),
         ("serial:///dev/ttyACM0:921600", "xbee:///dev/ttyUSB0"),
-        ("udp://:14540", "udp-broadcast://:47000?loss=0.3&latency=0.5"),
-        ("tcp://127.0.0.1:5760", "mem://x?fault=silent:at_s=3"),
+        (
+            "udp://:14540?fault=gps_glitch:at_s=20,jump_m=8;stale_telemetry:at_s=40",
+            "udp-broadcast://:47000?loss=0.3&latency=0.5",
+        ),
+        ("tcp://127.0.0.1:5760?fault=task_raise:at_s=5", "mem://x?fault=silent:at_s=3"),
     ],
 )
 def test_good_urls_are_accepted(profile_dir: Path, vehicle: str, radio: str) -> None:
@@ -251,6 +258,12 @@ def test_goal_outside_the_geofence(profile_dir: Path) -> None:
     err = error_of(profile_dir, text)
     assert [i.field for i in err.issues] == ["mission.goals[1]"]
     assert "60.0 m from the origin" in err.issues[0].message
+
+
+def test_a_faulty_sim_url_keeps_its_start(profile_dir: Path) -> None:
+    url = "sim://?start=3,-4&fault=stale_telemetry:at_s=2&fault_seed=1"
+    profile = load_profile(write(profile_dir, profile_text(vehicle=f'url = "{url}"\n')))
+    assert profile.vehicle.url == url and profile.vehicle.sim_start == (3.0, -4.0)
 
 
 def test_sim_start_outside_the_geofence(profile_dir: Path) -> None:

@@ -41,6 +41,13 @@ FAST = ["--param", "MPC_TKO_SPEED=3", "--param", "MPC_LAND_SPEED=3"]
         ("tcpin://0.0.0.0:5760", "tcpin://0.0.0.0:5760"),
         ("serial:///dev/ttyUSB0:57600", "serial:///dev/ttyUSB0:57600"),
         ("serial:///dev/ttyACM0?baud=921600", "serial:///dev/ttyACM0:921600"),
+        # The fault options are the factory's: MAVSDK never sees them.
+        ("udp://:14540?fault=stale_telemetry:at_s=1", "udpin://0.0.0.0:14540"),
+        ("tcpout://10.0.0.2:5760?fault=task_raise:at_s=1&fault_seed=3", "tcpout://10.0.0.2:5760"),
+        (
+            "serial:///dev/ttyACM0?fault=task_raise:at_s=1&baud=921600",
+            "serial:///dev/ttyACM0:921600",
+        ),
     ],
 )
 def test_mavsdk_url(url: str, expected: str) -> None:
@@ -55,6 +62,8 @@ def test_mavsdk_url(url: str, expected: str) -> None:
         ("udpin://:99999", "port"),
         ("serial://", "device"),
         ("serial:///dev/ttyUSB0?baud=fast", "baud"),
+        ("udp://:14540?colour=red", "unknown option 'colour' \\(known: fault, fault_seed\\)"),
+        ("udpin://0.0.0.0:14540?baud=57600", "unknown option 'baud'"),
     ],
 )
 def test_mavsdk_url_rejects(url: str, message: str) -> None:
