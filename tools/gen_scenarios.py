@@ -525,7 +525,7 @@ def setups() -> list[Setup]:
         desc = f"{text}; 2 m/s, reaction distance 10 m"
         out.append(Setup(f"{setup}.toml", setup, desc, _ca_defaults(2, 10.0), geometry()))
     out.extend(baseline_setups())
-    return out + crowd_setups() + landing_setups()
+    return out + crowd_setups() + landing_setups() + highway_setups()
 
 
 # ---------------------------------------------------------------------------- landing (issue 19)
@@ -588,6 +588,57 @@ def landing_setups() -> list[Setup]:
                     {**flocks, "landing": landing},
                     uavs,
                     landing_s=SHARED_LANDING_S * len(uavs),
+                )
+            )
+    return out
+
+
+# ---------------------------------------------------------------------------- highway (issue 19)
+
+
+def _highway(n: int, fan_m: float, back_m: float = 60.0, ahead_m: float = 70.0) -> list[Uav]:
+    """``n`` UAVs from a staggered column around (0, −``back_m``), 8–9 m apart, east to
+    goals ``fan_m`` apart across (north) at ``ahead_m``: their ways share the first
+    stretch, then fan out."""
+    starts = [(3.0 * ((k % 3) - 1), -back_m - 8.0 * k) for k in range(n)]
+    goals = [(fan_m * (k - (n - 1) / 2.0), ahead_m) for k in range(n)]
+    order = sorted(range(n), key=lambda k: starts[k][0])  # no way crosses another at the start
+    return [Uav(k + 1, starts[k], [goals[order.index(k)]]) for k in range(n)]
+
+
+def highway_setups() -> list[Setup]:
+    """Dynamic flocks (issue 19, point 1): UAVs whose ways share a corridor, each setup
+    with ``flocking = "fixed"`` (every UAV alone, the seed's behaviour) and "dynamic"."""
+    base = _flock_defaults(2, 10.0, 5.0)
+    shapes: list[tuple[str, str, list[Uav]]] = [
+        ("fan3", "3 UAVs in a column fanning out to goals 15 m apart", _highway(3, 15.0)),
+        ("fan5", "5 UAVs in a column fanning out to goals 12 m apart", _highway(5, 12.0)),
+        (
+            "column8",
+            "8 UAVs in a column to goals 6 m apart (more than one flock may hold)",
+            _highway(8, 6.0),
+        ),
+        (
+            "fan4_cross2",
+            "4 UAVs in a column fanning out to goals 15 m apart, 2 crossing their corridor",
+            [
+                *_highway(4, 15.0),
+                Uav(5, (-60.0, 10.0), [(60.0, 10.0)]),
+                Uav(6, (60.0, 40.0), [(-60.0, 40.0)]),
+            ],
+        ),
+    ]
+    out: list[Setup] = []
+    for name, text, uavs in shapes:
+        for flocking in ("fixed", "dynamic"):
+            full = f"{name}_{flocking}"
+            out.append(
+                Setup(
+                    f"highway/{full}.toml",
+                    full,
+                    f"{text}, flocking = {flocking}; 2 m/s, reaction 10 m, flock range 5 m",
+                    {**base, "flocking": flocking},
+                    uavs,
                 )
             )
     return out

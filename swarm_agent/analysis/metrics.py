@@ -26,6 +26,7 @@ __all__ = [
     "UavSpec",
     "airborne_mask",
     "compute_metrics",
+    "dynamic_flock_report",
     "landing_report",
     "mission_mask",
     "nearest_distances",
@@ -339,6 +340,94 @@ def compute_metrics(
         "uavs": uavs,
         "flocks": flocks,
         "airborne": airborne,
+    }
+
+
+def dynamic_flock_report(
+    traj: Trajectory,
+    uav_specs: Sequence[UavSpec],
+    mates: Mapping[int, Sequence[tuple[int, float, float]]],
+    flock_time_s: Mapping[int, float],
+) -> dict[str, Any]:
+    """The distance counts of a run with dynamic flocks (issue #19), replacing
+    ``compute_metrics``'s: a pair is held to the minimum flock distance at the instants
+    either UAV flew with the other under the flock rules (``mates``: per UAV, (other,
+    from, to) in trajectory time), to the safety distance at every other instant.
+    Also ``dynamic_flocks``: time in a flock per UAV and the pairs that flew together."""
+    ids = traj.uav_ids
+    spec_by_id = _by_id(uav_specs, "uav_specs")
+    specs = [spec_by_id[u] for u in ids]
+    col = {u: c for c, u in enumerate(ids)}
+    n = len(ids)
+    i, j = np.triu_indices(n, 1)
+    k_of = {(int(a), int(b)): k for k, (a, b) in enumerate(zip(i, j, strict=True))}
+    t = traj.t_s
+    together = np.zeros((len(t), len(i)), dtype=bool)
+    flock = np.array([s.flock for s in specs], dtype=np.int64)
+    together[:, (flock[i] == flock[j]) & (flock[i] != 0)] = True  # fixed flocks, as ever
+    flown: set[tuple[int, int]] = set()
+    for u, intervals in mates.items():
+        for other, t0, t1 in intervals:
+            if other not in col or u not in col or other == u:
+                continue
+            a, b = sorted((col[u], col[other]))
+            together[(t >= t0) & (t <= t1), k_of[(a, b)]] = True
+            flown.add((ids[a], ids[b]))
+    safety = np.maximum(
+        np.array([s.safety_distance_m for s in specs])[i],
+        np.array([s.safety_distance_m for s in specs])[j],
+    )
+    min_flock = np.maximum(
+        np.array([s.min_flock_distance_m for s in specs])[i],
+        np.array([s.min_flock_distance_m for s in specs])[j],
+    )
+
+    def counts(mask: BoolArray) -> dict[str, Any]:
+        d = _pair_distances(traj.positions(), mask, i, j)
+        apart = np.where(together, np.inf, d).min(axis=0) if len(t) else np.full(len(i), np.inf)
+        close = np.where(together, d, np.inf).min(axis=0) if len(t) else np.full(len(i), np.inf)
+        out = []
+        for k in range(len(i)):
+            for kind, m, lim in (
+                ("safety", apart[k], safety[k]),
+                ("flock", close[k], min_flock[k]),
+            ):
+                if m < lim:
+                    out.append(
+                        {
+                            "uavs": [ids[i[k]], ids[j[k]]],
+                            "kind": kind,
+                            "min_distance_m": float(m),
+                            "limit_m": float(lim),
+                        }
+                    )
+        return {
+            "min_distance_other_m": _opt(apart.min()) if apart.size else None,
+            "min_distance_flock_m": _opt(close.min()) if close.size else None,
+            "safety_violations": len(out),
+            "violations": out,
+        }
+
+    mission = counts(_check_mask(traj, None))
+    air = counts(airborne_mask(traj))
+    times = [float(flock_time_s.get(u, 0.0)) for u in ids]
+    return {
+        **mission,
+        "airborne": {
+            **air,
+            "min_distance_m": _opt(_pair_minima(traj.positions(), airborne_mask(traj), i, j).min())
+            if len(i)
+            else None,
+        },
+        "dynamic_flocks": {
+            "flock_time_s": {str(u): round(x, 3) for u, x in zip(ids, times, strict=True)},
+            "flock_time_mean_s": round(sum(times) / len(times), 3) if times else None,
+            "pairs_flown_together": sorted([list(p) for p in flown]),
+            "mates": {
+                str(u): [[o, round(a, 3), round(b, 3)] for o, a, b in intervals]
+                for u, intervals in sorted(mates.items())
+            },
+        },
     }
 
 

@@ -20,6 +20,7 @@ from pydantic_core import PydanticCustomError
 from swarm_agent.config.errors import show
 from swarm_agent.core.params import (
     BEHAVIOUR_KEYS,
+    FLOCKING_NAMES,
     LANDING_NAMES,
     PLANNER_NAMES,
     BehaviourParams,
@@ -102,6 +103,12 @@ class BehaviourKeys(ConfigModel):
     """GPS horizontal accuracy 1σ, m (default 1.0)."""
     planner_period_s: Number | None = None
     """Planner tick period, s (default 0.1)."""
+    flock_join_angle_deg: Number | None = None
+    """``flocking = "dynamic"``: partners' goals lie within this angle, degrees (default 30)."""
+    flock_join_shared_m: Number | None = None
+    """``flocking = "dynamic"``: shared way needed to join, m (default 3 × max flock distance)."""
+    flock_size_max: Number | None = None
+    """``flocking = "dynamic"``: most members of a flock (default 5)."""
     planner: str | None = None
     """Which planner decides: "force-torque" (default), "orca" or "potential-field"."""
 
@@ -131,6 +138,21 @@ class BehaviourKeys(ConfigModel):
             )
         return value
 
+    flocking: str | None = None
+    """How flocks form: "fixed" (default: by the profile's flock number) or "dynamic"
+    (a UAV with flock 0 joins UAVs whose way shares its own, ``swarm_agent.core.dynamic_flock``)."""
+
+    @field_validator("flocking")
+    @classmethod
+    def _known_flocking(cls, value: str | None) -> str | None:
+        if value is not None and value not in FLOCKING_NAMES:
+            raise PydanticCustomError(
+                "config_flocking",
+                "must be one of {allowed} (got {got})",
+                {"allowed": ", ".join(f'"{n}"' for n in FLOCKING_NAMES), "got": show(value)},
+            )
+        return value
+
     @field_validator(*BEHAVIOUR_KEYS)
     @classmethod
     def _in_range(cls, value: float | None, info: ValidationInfo) -> float | None:
@@ -150,10 +172,12 @@ class BehaviourKeys(ConfigModel):
         return value
 
     def behaviour_overrides(self) -> dict[str, Any]:
-        """The behaviour keys that were set (numbers, ``planner`` and ``landing``)."""
+        """The behaviour keys that were set (numbers, ``planner``, ``landing``, ``flocking``)."""
         out: dict[str, Any] = {k: v for k in BEHAVIOUR_KEYS if (v := getattr(self, k)) is not None}
         if self.planner is not None:
             out["planner"] = self.planner
         if self.landing is not None:
             out["landing"] = self.landing
+        if self.flocking is not None:
+            out["flocking"] = self.flocking
         return out

@@ -21,6 +21,7 @@ from swarm_agent.core.agent_rules import (
     vehicle_check,
 )
 from swarm_agent.core.distances import braking_distance_m
+from swarm_agent.core.dynamic_flock import DynamicFlock, dynamic_flock_id
 from swarm_agent.core.feedforward import feedforward_ne
 from swarm_agent.core.geo import Origin
 from swarm_agent.core.goal_block import GoalBlock, GoalBlockWatch
@@ -208,6 +209,21 @@ class AgentCore(Generic[T]):
         self._area = AreaMemory()  # landing = "pads": who lands in this UAV's area
         self._pad: PadAssignment | None = None
         self._left_flock = False
+        self._dyn: DynamicFlock | None = None
+        if p.flocking == "dynamic" and self.cfg.flock == 0:
+            dynamic_flock_id(self.cfg.uav_id)  # ValueError for an id no dynamic flock can carry
+            self._dyn = DynamicFlock(self.cfg.uav_id)
+        self._flock_now = self.cfg.flock
+        """The flock number broadcast now (the profile's, or a dynamic flock's)."""
+        self.flock_time_s = 0.0
+        """Time spent flying as a member of a dynamic flock."""
+        self._last_plan_s: float | None = None
+        self.flock_spans: list[tuple[int, float, float | None]] = []
+        """(dynamic flock, joined, left or None): this UAV's memberships."""
+        self._mates: dict[int, float] = {}  # flown with under the flock rules, since
+        self.mate_intervals: list[tuple[int, float, float]] = []
+        """(other UAV, from, to): when this UAV flew with it under the flock rules (a
+        dynamic flock's member, or a former one it does not avoid while they separate)."""
 
     # ------------------------------------------------------------ read-outs
     def notes_to_log(self) -> list[Note]:
@@ -340,7 +356,9 @@ class AgentCore(Generic[T]):
             accel_ned=k.accel_ned,
             goal_lat_deg=glat,
             goal_lon_deg=glon,
-            flock=self.cfg.flock,
+            flock=(
+                self._flock_now if self.mission.state is MissionState.FLYING else self.cfg.flock
+            ),
             gps_hacc_m=k.gps_hacc_m,
             mission_state=int(self.mission.state),
             alarm_cause=(
@@ -397,6 +415,12 @@ class AgentCore(Generic[T]):
         """One planner tick while FLYING; the setpoint to stream from now on."""
         t = self.telem
         if t is None or self.mission.state is not MissionState.FLYING:
+            if self.flock_spans and self.flock_spans[-1][2] is None:
+                f, t0, _ = self.flock_spans[-1]
+                self.flock_spans[-1] = (f, t0, now)
+            if self._mates:  # not flying with anybody any more
+                self.mate_intervals += [(o, t0, now) for o, t0 in self._mates.items()]
+                self._mates.clear()
             return self.setpoint
         # Plan from where the UAV will be when this decision reaches the autopilot: the
         # telemetry's age plus the wait for the next setpoint (core/lead.py).
@@ -417,6 +441,8 @@ class AgentCore(Generic[T]):
             silent_growth_mps=SILENT_GROWTH_SHARE * self.params.max_speed_mps,
         )
         goal = self.mission.current_goal
+        if self._dyn is not None:
+            own, estimates = self._dynamic_flock(own, goal, estimates, now)
         if (
             self.params.landing == "pads"
             and self.cfg.land_at_end
@@ -456,6 +482,42 @@ class AgentCore(Generic[T]):
             ),
         )
         return self.setpoint
+
+    def _dynamic_flock(
+        self, own: OwnState, goal: Vec2, estimates: list[NeighbourEstimate], now: float
+    ) -> tuple[OwnState, list[NeighbourEstimate]]:
+        """``flocking = "dynamic"``: join, stay in or leave a flock (``core/dynamic_flock.py``);
+        the own state and neighbours to plan with."""
+        assert self._dyn is not None
+        u = self._dyn.update(now, own.position_ne, own.velocity_ne, goal, estimates, self.params)
+        for event, fields in u.notes:
+            self.note("info", event, **fields)
+        if u.flock and self._last_plan_s is not None:
+            self.flock_time_s += now - self._last_plan_s
+        self._last_plan_s = now
+        self._flock_now = u.announce
+        span = self.flock_spans[-1] if self.flock_spans else None
+        if span is not None and span[2] is None and span[0] != u.flock:
+            self.flock_spans[-1] = (span[0], span[1], now)
+            span = None
+        if u.flock and (span is None or span[2] is not None):
+            self.flock_spans.append((u.flock, now, None))
+        for other in [o for o in self._mates if o not in u.mates]:
+            self.mate_intervals.append((other, self._mates.pop(other), now))
+        for other in u.mates:
+            self._mates.setdefault(other, now)
+        if u.excluded:
+            estimates = [nb for nb in estimates if nb.id not in u.excluded]
+        return replace(own, flock=u.flock), estimates
+
+    @property
+    def dynamic(self) -> bool:
+        """Whether this UAV forms dynamic flocks (``flocking = "dynamic"``, flock 0)."""
+        return self._dyn is not None
+
+    def mates_so_far(self, now: float) -> list[tuple[int, float, float]]:
+        """``mate_intervals`` with the open ones closed at ``now``."""
+        return self.mate_intervals + [(o, t0, now) for o, t0 in self._mates.items()]
 
     def _landing_pad(
         self, own: OwnState, goal: Vec2, estimates: list[NeighbourEstimate]

@@ -22,6 +22,9 @@ BEHAVIOUR_KEYS: tuple[str, ...] = (
     "jerk_mps3",
     "gps_hacc_m",
     "planner_period_s",
+    "flock_join_angle_deg",
+    "flock_join_shared_m",
+    "flock_size_max",
 )
 
 #: The planners a UAV can fly with (behaviour key ``planner``, ``swarm_agent.core.planners``):
@@ -32,6 +35,18 @@ PLANNER_NAMES: tuple[str, ...] = ("force-torque", "orca", "potential-field")
 #: ``swarm_agent.core.landing``): "goal" — on the goal itself, whoever is there (the seed's
 #: behaviour, the default); "pads" — on a pad of its own around the shared goal.
 LANDING_NAMES: tuple[str, ...] = ("goal", "pads")
+
+#: How a UAV comes to fly in a flock (behaviour key ``flocking``, issue #19,
+#: ``swarm_agent.core.dynamic_flock``): "fixed" — with the UAVs of its profile's flock
+#: number (the seed's behaviour, the default); "dynamic" — a UAV with flock 0 also joins
+#: nearby UAVs whose way shares its own, and leaves where its way turns off.
+FLOCKING_NAMES: tuple[str, ...] = ("fixed", "dynamic")
+#: The string keys (not numbers, so not in BEHAVIOUR_KEYS) and their allowed values.
+_CHOICES: dict[str, tuple[str, ...]] = {
+    "planner": PLANNER_NAMES,
+    "landing": LANDING_NAMES,
+    "flocking": FLOCKING_NAMES,
+}
 
 
 @dataclass(frozen=True, slots=True)
@@ -75,21 +90,26 @@ class BehaviourParams:
     """Which planner decides (one of PLANNER_NAMES); not a number, so not in BEHAVIOUR_KEYS."""
     landing: str = "goal"
     """Where to land at a shared goal (one of LANDING_NAMES); not in BEHAVIOUR_KEYS either."""
+    flocking: str = "fixed"
+    """How flocks form (one of FLOCKING_NAMES); not in BEHAVIOUR_KEYS either."""
+    flock_join_angle_deg: float = 30.0
+    """``flocking = "dynamic"``: goals of partners lie within this angle of each other."""
+    flock_join_shared_m: float | None = None
+    """``flocking = "dynamic"``: joining needs this much shared way (default 3 ×
+    max flock distance)."""
+    flock_size_max: float = 5
+    """``flocking = "dynamic"``: a flock takes no more members than this."""
 
     def __post_init__(self) -> None:
-        if self.planner not in PLANNER_NAMES:
-            raise ValueError(
-                f"planner: must be one of {', '.join(repr(n) for n in PLANNER_NAMES)}, "
-                f"got {self.planner!r}"
-            )
-        if self.landing not in LANDING_NAMES:
-            raise ValueError(
-                f"landing: must be one of {', '.join(repr(n) for n in LANDING_NAMES)}, "
-                f"got {self.landing!r}"
-            )
+        for key, allowed in _CHOICES.items():
+            if getattr(self, key) not in allowed:
+                raise ValueError(
+                    f"{key}: must be one of {', '.join(repr(n) for n in allowed)}, "
+                    f"got {getattr(self, key)!r}"
+                )
         for f in fields(self):
             value = getattr(self, f.name)
-            if value is None or f.name in ("planner", "landing"):
+            if value is None or f.name in _CHOICES:
                 continue
             if not isinstance(value, int | float) or isinstance(value, bool):
                 raise ValueError(f"{f.name}: expected a number, got {value!r}")
@@ -101,6 +121,12 @@ class BehaviourParams:
             elif f.name in ("gps_hacc_m",):
                 if value < 0:
                     raise ValueError(f"{f.name}: must be >= 0, got {value!r}")
+            elif f.name == "flock_join_angle_deg":
+                if not 0 < value < 90:
+                    raise ValueError(f"{f.name}: must be within 0..90 (exclusive), got {value!r}")
+            elif f.name == "flock_size_max":
+                if value < 2 or value != int(value):
+                    raise ValueError(f"{f.name}: must be a whole number ≥ 2, got {value!r}")
             elif value <= 0:
                 raise ValueError(f"{f.name}: must be > 0, got {value!r}")
 
@@ -130,6 +156,19 @@ class BehaviourParams:
         return self.desired_flock_distance_m + self.flock_range
 
     @property
+    def join_shared_m(self) -> float:
+        """Shared way needed to join a dynamic flock, resolved (default 3 × max flock
+        distance)."""
+        if self.flock_join_shared_m is None:
+            return 3.0 * self.max_flock_distance_m
+        return self.flock_join_shared_m
+
+    @property
+    def join_angle_deg(self) -> float:
+        """The joining angle of dynamic flocks (``flock_join_angle_deg``)."""
+        return self.flock_join_angle_deg
+
+    @property
     def avoidance_radius_m(self) -> float:
         """Outer border of the reaction zone: d_safety + d_reaction."""
         return self.safety_distance_m + self.reaction_distance_m
@@ -145,4 +184,5 @@ class BehaviourParams:
         out = {k: float(getattr(self, k)) for k in BEHAVIOUR_KEYS if getattr(self, k) is not None}
         out["neighbor_ttl_s"] = self.ttl_s
         out["flock_range_m"] = self.flock_range
+        out["flock_join_shared_m"] = self.join_shared_m
         return out

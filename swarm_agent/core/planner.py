@@ -269,7 +269,7 @@ def decide(
         if not members:
             ms = _Members(ZERO, 0.0, ZERO)
         else:
-            ms = _member_forces(members, goal_ne, params)
+            ms = _member_forces(members, goal_ne, params, f_goal)
         f_members = _scaled_unit(ms.f_sum, ms.f_max)
 
         # Virtual street (4.25–4.28).
@@ -507,10 +507,11 @@ def _avoidance(
 
 
 def _member_forces(
-    members: Sequence[NeighbourEstimate], goal: Vec2, params: BehaviourParams
+    members: Sequence[NeighbourEstimate], goal: Vec2, params: BehaviourParams, forward: Vec2
 ) -> _Members:
     desired = params.desired_flock_distance_m
     fr = params.flock_range
+    own_goals = params.flocking == "dynamic"  # members of a dynamic flock have their own goals
     gx, gy = goal
     sx = sy = 0.0
     f_max = 0.0
@@ -520,8 +521,12 @@ def _member_forces(
         ex, ey = m.estimated_position_ne
         if not (math.isfinite(d) and math.isfinite(ex) and math.isfinite(ey)):
             raise ValueError(f"flock member {m.id}: non-finite estimate")
-        ax += gx - ex
-        ay += gy - ey
+        if own_goals and m.goal_ne is not None:
+            ax += m.goal_ne[0] - ex
+            ay += m.goal_ne[1] - ey
+        else:
+            ax += gx - ex
+            ay += gy - ey
         ox, oy = m.offset_ne
         h = math.hypot(ox, oy)
         if h < EPS:
@@ -529,6 +534,8 @@ def _member_forces(
         x = (d - desired) / fr
         x = -1.0 if x < -1.0 else 1.0 if x > 1.0 else x
         mag = x * abs(x)  # +x² too far (attraction), −x² too close (repulsion)
+        if own_goals and mag > 0.0 and ox * forward[0] + oy * forward[1] > 0.0:
+            mag = 0.0  # a dynamic flock does not wait for members behind (docs/decisions.md)
         # Towards the member: member − me = −d_m^e.
         sx -= ox / h * mag
         sy -= oy / h * mag

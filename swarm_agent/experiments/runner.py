@@ -17,7 +17,13 @@ from typing import Any
 
 import numpy as np
 
-from swarm_agent.analysis.metrics import UavOutcome, UavSpec, compute_metrics, landing_report
+from swarm_agent.analysis.metrics import (
+    UavOutcome,
+    UavSpec,
+    compute_metrics,
+    dynamic_flock_report,
+    landing_report,
+)
 from swarm_agent.analysis.outputs import write_run_outputs
 from swarm_agent.analysis.trajectory import Trajectory, TrajectoryRecorder
 from swarm_agent.config.plan import plan_run
@@ -277,6 +283,22 @@ async def simulate(
                 max(u.params.safety_distance_m for u in uavs),
             )
         )
+    if any(r.flock_time_s is not None for r in results):
+        # Dynamic flocks (issue #19): pairs flying together are held to the flock distance.
+        mt = world.model_time
+        mates = {r.uav_id: [(o, mt(a), mt(b)) for o, a, b in r.mate_intervals] for r in results}
+        metrics.update(
+            dynamic_flock_report(
+                traj, uav_specs, mates, {r.uav_id: r.flock_time_s or 0.0 for r in results}
+            )
+        )
+        metrics["dynamic_flocks"]["spans"] = {
+            str(r.uav_id): [
+                [f, round(mt(a), 3), None if b is None else round(mt(b), 3)]
+                for f, a, b in r.flock_spans
+            ]
+            for r in results
+        }
     metrics["alarms"] = {str(r.uav_id): r.alarm_reason for r in results if r.alarm_reason}
     metrics["goal_blocked"] = {
         str(r.uav_id): round(r.goal_blocked_s, 3) for r in results if r.goal_blocked_s is not None

@@ -74,6 +74,12 @@ class AgentResult:
     radio_stats: dict[str, Any] = field(default_factory=dict)
     goal_blocked_s: float | None = None
     """Loop time the goal was first found blocked (another UAV hovering on it)."""
+    flock_time_s: float | None = None
+    """``flocking = "dynamic"``: time flown as a member of a dynamic flock (else None)."""
+    flock_spans: list[tuple[int, float, float | None]] = field(default_factory=list)
+    """``flocking = "dynamic"``: (flock, joined, left or None) of each membership."""
+    mate_intervals: list[tuple[int, float, float]] = field(default_factory=list)
+    """``flocking = "dynamic"``: (other UAV, from, to) flown with under the flock rules."""
 
     @property
     def reached_goal(self) -> bool:
@@ -306,6 +312,9 @@ class Agent:
             alarm_reason=self.mission.alarm_reason,
             radio_stats=self.radio_stats(),
             goal_blocked_s=self.goal_blocked_s,
+            flock_time_s=self.core.flock_time_s if self.core.dynamic else None,
+            mate_intervals=self.core.mates_so_far(self.now()) if self.core.dynamic else [],
+            flock_spans=list(self.core.flock_spans),
         )
 
     def radio_stats(self) -> dict[str, Any]:
