@@ -195,6 +195,32 @@ class _Members(NamedTuple):
     """Σ (g − p_m^e)."""
 
 
+class _Flocked(NamedTuple):
+    """What the flocking rules (SPEC §5) made of the direction, speed and step."""
+
+    direction: Vec2
+    speed: float
+    step: float
+    f_members: Vec2
+    f_flock_goal: Vec2
+    in_street: bool | None
+    reflected: bool
+    slid: bool
+
+
+class _Guarded(NamedTuple):
+    """What the crowd guard made of the direction, speed and step."""
+
+    direction: Vec2
+    speed: float
+    step: float
+    rule: str
+    limited_by: int | None
+    extra_turn: float
+    free: float
+    final: bool
+
+
 def decide(
     own: OwnState,
     goal_ne: Vec2,
@@ -256,119 +282,18 @@ def decide(
     if goal_distance < step:
         step = goal_distance
     max_speed = params.max_speed_mps
-    speed = max_speed
-    reflected = False
-    slid = False
-    in_street: bool | None = None
-    f_members = ZERO
-    f_flock_goal = ZERO
-    direction = new_dir
 
     # --- Flocking and its combination with avoidance, SPEC §5 ---------------------------
     if flocking:
-        if not members:
-            ms = _Members(ZERO, 0.0, ZERO)
-        else:
-            ms = _member_forces(members, goal_ne, params, f_goal)
-        f_members = _scaled_unit(ms.f_sum, ms.f_max)
-
-        # Virtual street (4.25–4.28).
-        ax = tgx + ms.goal_sum[0]
-        ay = tgy + ms.goal_sum[1]
-        axis_len = math.hypot(ax, ay)
-        if axis_len < EPS:
-            in_street = False
-        else:
-            # ‖g − p‖·sin(angle(g − p, axis)) = |(g − p) × axis| / ‖axis‖.
-            d_axis = abs(tgx * ay - tgy * ax) / axis_len
-            in_street = 2.0 * d_axis <= params.street_width_m
-        f_flock_goal = (ax / axis_len, ay / axis_len) if in_street else f_goal
-
-        # Combination (fig. 4.12, 4.29).
-        fmx = f_members[0] + f_anti[0]
-        fmy = f_members[1] + f_anti[1]
-        w = 1.0 - math.hypot(fmx, fmy)
-        if w < 0.0:
-            w = 0.0
-        n = unit((fmx + w * f_flock_goal[0], fmy + w * f_flock_goal[1]))
-
-        # No flying backwards (4.30–4.32, 4.38).
-        if cos_sim(n, f_flock_goal) < 0.0:
-            k = n[0] * f_flock_goal[0] + n[1] * f_flock_goal[1]
-            proj = (k * f_flock_goal[0], k * f_flock_goal[1])
-            n = (n[0] - 2.0 * proj[0], n[1] - 2.0 * proj[1])
-            speed = max_speed * (1.0 - (proj[0] * proj[0] + proj[1] * proj[1]))
-            speed = min(max(speed, REFLECTED_SPEED_FLOOR * max_speed), max_speed)
-            reflected = True
-        direction = n
-
-        # Flight step: do not come closer than the desired distance to members ahead (4.33–4.36).
-        if members:
-            member_step, blocker = _member_step(members, direction, params)
-            if member_step < SLIDE_STEP_SHARE * step and blocker is not None and not av.risky:
-                # Slide past the member that blocks (SLIDE_STEP_SHARE).
-                bx, by = blocker
-                k = direction[0] * bx + direction[1] * by
-                tx, ty = direction[0] - k * bx, direction[1] - k * by
-                if math.hypot(tx, ty) < 0.05:
-                    tx, ty = -by, bx  # dead ahead: pass on its right (R(90°)·u)
-                tangent = unit((tx, ty))
-                # Never against the flock goal (4.30–4.32): then it waits, as the rule says.
-                backwards = tangent[0] * f_flock_goal[0] + tangent[1] * f_flock_goal[1] < 0.0
-                slide_step, _ = _member_step(members, tangent, params)
-                if slide_step > member_step and not backwards:
-                    direction = tangent
-                    member_step = slide_step
-                    slid = True
-                    speed = min(speed, SLIDE_SPEED_MPS)
-            if member_step < step:
-                step = member_step
+        fl = _flock(members, goal_ne, (tgx, tgy), f_goal, f_anti, step, av.risky, params)
+    else:
+        fl = _Flocked(new_dir, max_speed, step, ZERO, ZERO, None, False, False)
 
     # --- The crowd guard: slow down, turn further right, or stop (beyond the seed) ------
-    speed_rule = ""
-    final = False
-    limited_by: int | None = None
-    extra_turn = 0.0
-    free = math.inf
-    if others:
-        hacc = own.gps_hacc_m if own.gps_hacc_m is not None else params.gps_hacc_m
-        gs = crowd.gaps(
-            own.position_ne, own.down_m, hacc, others, params, _reach_m(params), own.id, goal_ne
-        )
-        if gs:
-            g: crowd.Guard | None = None
-            if not flocking and direction != f_goal and goal_distance <= final_radius(params):
-                # Final approach: straight in when the guard lets it (FINAL_APPROACH).
-                g = crowd.guard(f_goal, max_speed, step, gs, params, own.velocity_ne)
-                accept = crowd.ACCEPT_SPEED_SHARE * max_speed
-                if g.extra_turn_deg == 0.0 and g.speed_mps >= accept and g.step_m > 0.0:
-                    final = True
-                    direction = f_goal
-                    speed = max_speed
-                else:
-                    g = None
-            if g is None:
-                g = crowd.guard(
-                    direction,
-                    speed,
-                    step,
-                    gs,
-                    params,
-                    own.velocity_ne,
-                    f_flock_goal if flocking else None,
-                )
-            free = g.free_m
-            if g.speed_mps < speed or g.step_m < step or g.extra_turn_deg:
-                limited_by = g.limited_by
-                extra_turn = g.extra_turn_deg
-                direction = g.direction
-                step = g.step_m
-                speed_rule = "slow"
-                speed = g.speed_mps
-                if speed < crowd.MIN_SETPOINT_SPEED_MPS:
-                    speed = crowd.MIN_SETPOINT_SPEED_MPS
-                    speed_rule = "stop"
+    g = _guarded(own, goal_ne, f_goal, goal_distance, flocking, others, fl, params)
 
+    direction = g.direction
+    step = g.step
     if goal_distance < EPS:
         waypoint: Vec2 = (gx, gy)
     elif step >= goal_distance and direction == f_goal:
@@ -386,7 +311,7 @@ def decide(
     return Decision(
         time_s=now,
         waypoint_ne=waypoint,
-        speed_mps=speed,
+        speed_mps=g.speed,
         direction_ne=direction,
         flight_step_m=step,
         goal_distance_m=goal_distance,
@@ -400,16 +325,150 @@ def decide(
         f_rep_ne=av.f_rep,
         f_goal_ne=f_goal,
         f_anti_ne=f_anti,
-        f_members_ne=f_members,
-        f_flock_goal_ne=f_flock_goal,
-        in_street=in_street,
-        reflected=reflected,
-        slid=slid,
-        speed_rule=speed_rule,
-        speed_limited_by=limited_by,
-        extra_turn_deg=extra_turn,
-        free_m=free,
-        final_approach=final,
+        f_members_ne=fl.f_members,
+        f_flock_goal_ne=fl.f_flock_goal,
+        in_street=fl.in_street,
+        reflected=fl.reflected,
+        slid=fl.slid,
+        speed_rule=g.rule,
+        speed_limited_by=g.limited_by,
+        extra_turn_deg=g.extra_turn,
+        free_m=g.free,
+        final_approach=g.final,
+    )
+
+
+def _flock(
+    members: Sequence[NeighbourEstimate],
+    goal_ne: Vec2,
+    to_goal: Vec2,
+    f_goal: Vec2,
+    f_anti: Vec2,
+    step: float,
+    risky: tuple[RiskyNeighbour, ...],
+    params: BehaviourParams,
+) -> _Flocked:
+    """SPEC §5: the members force, the virtual street, the combination with avoidance
+    (fig. 4.12), no flying backwards and the members' flight step."""
+    tgx, tgy = to_goal
+    max_speed = params.max_speed_mps
+    speed = max_speed
+    reflected = False
+    slid = False
+    if not members:
+        ms = _Members(ZERO, 0.0, ZERO)
+    else:
+        ms = _member_forces(members, goal_ne, params, f_goal)
+    f_members = _scaled_unit(ms.f_sum, ms.f_max)
+
+    # Virtual street (4.25–4.28).
+    ax = tgx + ms.goal_sum[0]
+    ay = tgy + ms.goal_sum[1]
+    axis_len = math.hypot(ax, ay)
+    if axis_len < EPS:
+        in_street = False
+    else:
+        # ‖g − p‖·sin(angle(g − p, axis)) = |(g − p) × axis| / ‖axis‖.
+        d_axis = abs(tgx * ay - tgy * ax) / axis_len
+        in_street = 2.0 * d_axis <= params.street_width_m
+    f_flock_goal = (ax / axis_len, ay / axis_len) if in_street else f_goal
+
+    # Combination (fig. 4.12, 4.29).
+    fmx = f_members[0] + f_anti[0]
+    fmy = f_members[1] + f_anti[1]
+    w = 1.0 - math.hypot(fmx, fmy)
+    if w < 0.0:
+        w = 0.0
+    n = unit((fmx + w * f_flock_goal[0], fmy + w * f_flock_goal[1]))
+
+    # No flying backwards (4.30–4.32, 4.38).
+    if cos_sim(n, f_flock_goal) < 0.0:
+        k = n[0] * f_flock_goal[0] + n[1] * f_flock_goal[1]
+        proj = (k * f_flock_goal[0], k * f_flock_goal[1])
+        n = (n[0] - 2.0 * proj[0], n[1] - 2.0 * proj[1])
+        speed = max_speed * (1.0 - (proj[0] * proj[0] + proj[1] * proj[1]))
+        speed = min(max(speed, REFLECTED_SPEED_FLOOR * max_speed), max_speed)
+        reflected = True
+    direction = n
+
+    # Flight step: do not come closer than the desired distance to members ahead (4.33–4.36).
+    if members:
+        member_step, blocker = _member_step(members, direction, params)
+        if member_step < SLIDE_STEP_SHARE * step and blocker is not None and not risky:
+            # Slide past the member that blocks (SLIDE_STEP_SHARE).
+            bx, by = blocker
+            k = direction[0] * bx + direction[1] * by
+            tx, ty = direction[0] - k * bx, direction[1] - k * by
+            if math.hypot(tx, ty) < 0.05:
+                tx, ty = -by, bx  # dead ahead: pass on its right (R(90°)·u)
+            tangent = unit((tx, ty))
+            # Never against the flock goal (4.30–4.32): then it waits, as the rule says.
+            backwards = tangent[0] * f_flock_goal[0] + tangent[1] * f_flock_goal[1] < 0.0
+            slide_step, _ = _member_step(members, tangent, params)
+            if slide_step > member_step and not backwards:
+                direction = tangent
+                member_step = slide_step
+                slid = True
+                speed = min(speed, SLIDE_SPEED_MPS)
+        if member_step < step:
+            step = member_step
+    return _Flocked(direction, speed, step, f_members, f_flock_goal, in_street, reflected, slid)
+
+
+def _guarded(
+    own: OwnState,
+    goal_ne: Vec2,
+    f_goal: Vec2,
+    goal_distance: float,
+    flocking: bool,
+    others: Sequence[NeighbourEstimate],
+    fl: _Flocked,
+    params: BehaviourParams,
+) -> _Guarded:
+    """The crowd guard (``core/crowd.py``) on the chosen direction: slow down, turn
+    further right, or stop; near the goal, straight in when it allows (final approach)."""
+    direction, speed, step = fl.direction, fl.speed, fl.step
+    unchanged = _Guarded(direction, speed, step, "", None, 0.0, math.inf, False)
+    if not others:
+        return unchanged
+    hacc = own.gps_hacc_m if own.gps_hacc_m is not None else params.gps_hacc_m
+    gs = crowd.gaps(
+        own.position_ne, own.down_m, hacc, others, params, _reach_m(params), own.id, goal_ne
+    )
+    if not gs:
+        return unchanged
+    max_speed = params.max_speed_mps
+    final = False
+    g: crowd.Guard | None = None
+    if not flocking and direction != f_goal and goal_distance <= final_radius(params):
+        # Final approach: straight in when the guard lets it (FINAL_APPROACH).
+        g = crowd.guard(f_goal, max_speed, step, gs, params, own.velocity_ne)
+        accept = crowd.ACCEPT_SPEED_SHARE * max_speed
+        if g.extra_turn_deg == 0.0 and g.speed_mps >= accept and g.step_m > 0.0:
+            final = True
+            direction = f_goal
+            speed = max_speed
+        else:
+            g = None
+    if g is None:
+        g = crowd.guard(
+            direction,
+            speed,
+            step,
+            gs,
+            params,
+            own.velocity_ne,
+            fl.f_flock_goal if flocking else None,
+        )
+    if not (g.speed_mps < speed or g.step_m < step or g.extra_turn_deg):
+        return _Guarded(direction, speed, step, "", None, 0.0, g.free_m, final)
+    rule = "slow"
+    speed = g.speed_mps
+    if speed < crowd.MIN_SETPOINT_SPEED_MPS:
+        speed = crowd.MIN_SETPOINT_SPEED_MPS
+        rule = "stop"
+    return _Guarded(
+        g.direction, speed, g.step_m, rule, g.limited_by, g.extra_turn_deg, g.free_m, final
     )
 
 
