@@ -160,98 +160,119 @@ class DynamicFlock:
     ) -> FlockUpdate:
         """Join, stay or leave at ``now`` (rules: docs/decisions.md, #19 dynamic flocks)."""
         notes: list[tuple[str, dict[str, Any]]] = []
-        radius = params.max_flock_distance_m
+        way = _Way(position, goal, params.max_flock_distance_m)
+        if self.confirmed:
+            self._stay_or_leave(now, way, neighbours, params, notes)
+        if not self.confirmed:
+            self._propose_or_join(now, way, neighbours, params, notes)
+        excluded = self._not_avoided(now, velocity, neighbours, params)
+        for k in [k for k, t in self._blocked.items() if now - t >= REJOIN_BLOCK_S]:
+            del self._blocked[k]
+        mates = excluded | self._members if self.confirmed else excluded
+        return FlockUpdate(
+            self.announce,
+            self.announce if self.confirmed else 0,
+            frozenset(excluded),
+            tuple(notes),
+            frozenset(mates),
+        )
+
+    def _stay_or_leave(
+        self,
+        now: float,
+        way: _Way,
+        neighbours: Sequence[NeighbourEstimate],
+        params: BehaviourParams,
+        notes: list[tuple[str, dict[str, Any]]],
+    ) -> None:
+        """A member stays until its way turns off, its goal is near, no member is heard
+        any more, or the flock is too big for it."""
+        radius = way.radius
+        members = [nb for nb in neighbours if nb.flock == self.announce]
+        angle = LEAVE_ANGLE_SHARE * params.join_angle_deg
+        near = STAY_NEAR_SHARE * radius  # a flock strung out along its way holds
+        stay = max((way.shared(nb, angle, near) for nb in members), default=0.0)
+        why = ""
+        if not _within_size(self.uav_id, members, params):
+            why = f"flock full: more than {params.flock_size_max:g} with lower ids"
+        elif math.dist(way.position, way.goal) <= radius:
+            why = "its goal is near: it flies in alone"
+        elif not members:
+            why = "no member heard"
+        elif stay < radius:
+            why = f"its way turns off (shared {stay:.1f} m < {radius:.1f} m)"
+        if not why:
+            ids = {nb.id for nb in members}
+            for m in self._members - ids:
+                self._former[m] = now  # it left
+            self._members = ids
+            return
+        notes.append(("flock_leave", {"flock": self.announce, "reason": why}))
+        for m in self._members:
+            self._former[m] = now
+        self._blocked[self.announce] = now
+        self.announce = 0
+        self.confirmed = False
+        self.joined_s = None
+        self._members = set()
+
+    def _propose_or_join(
+        self,
+        now: float,
+        way: _Way,
+        neighbours: Sequence[NeighbourEstimate],
+        params: BehaviourParams,
+        notes: list[tuple[str, dict[str, Any]]],
+    ) -> None:
+        """Without a flock: propose the flock of the partner with the lowest id (its
+        flock's, if it has one), re-chosen every tick; join once somebody announces it."""
         by_flock: dict[int, list[NeighbourEstimate]] = {}
         for nb in neighbours:
             by_flock.setdefault(nb.flock, []).append(nb)
-
-        def shared(nb: NeighbourEstimate, angle_deg: float, near: float = radius) -> float:
-            """The stretch of its way ``nb`` shares with mine (0: none)."""
-            if nb.mission_state != _FLYING or nb.goal_ne is None:
-                return 0.0
-            if nb.flock != 0 and not is_dynamic(nb.flock):
-                return 0.0  # a fixed flock of the profiles takes nobody in
-            if not _heading_ok(position, goal, nb.position_ne, nb.goal_ne, angle_deg):
-                return 0.0
-            return shared_stretch_m(position, goal, nb.position_ne, nb.goal_ne, radius, near)
-
-        # --- A confirmed member stays until its way turns off, its goal is near, or no
-        # member is heard any more.
-        if self.confirmed:
-            members = [nb for nb in neighbours if nb.flock == self.announce]
-            angle = LEAVE_ANGLE_SHARE * params.join_angle_deg
-            near = STAY_NEAR_SHARE * radius  # a flock strung out along its way holds
-            stay = max((shared(nb, angle, near) for nb in members), default=0.0)
-            why = ""
-            if not _within_size(self.uav_id, members, params):
-                why = f"flock full: more than {params.flock_size_max:g} with lower ids"
-            elif math.dist(position, goal) <= radius:
-                why = "its goal is near: it flies in alone"
-            elif not members:
-                why = "no member heard"
-            elif stay < radius:
-                why = f"its way turns off (shared {stay:.1f} m < {radius:.1f} m)"
-            if why:
-                notes.append(("flock_leave", {"flock": self.announce, "reason": why}))
-                for m in self._members:
-                    self._former[m] = now
-                self._blocked[self.announce] = now
-                self.announce = 0
-                self.confirmed = False
-                self.joined_s = None
-                self._members = set()
-            else:
-                ids = {nb.id for nb in members}
-                for m in self._members - ids:
-                    self._former[m] = now  # it left
-                self._members = ids
-
-        # --- Without a flock: propose the flock of the partner with the lowest id (its
-        # flock's, if it has one), re-chosen every tick until somebody announces it too.
-        if not self.confirmed:
-            best: tuple[int, float] | None = None  # (flock, shared)
-            for nb in neighbours:
-                s = shared(nb, params.join_angle_deg)
-                if s < params.join_shared_m:
-                    continue
-                f = nb.flock if nb.flock else dynamic_flock_id(min(nb.id, self.uav_id))
-                if now - self._blocked.get(f, -math.inf) < REJOIN_BLOCK_S:
-                    continue
-                if nb.flock and not _within_size(self.uav_id, by_flock.get(nb.flock, []), params):
-                    continue  # full: the street takes no more
-                if best is None or _leader(f) < _leader(best[0]):
-                    best = (f, s)
-            old = self.announce
-            self.announce = 0 if best is None else best[0]
-            if best is not None and self.announce != old:
-                notes.append(
-                    (
-                        "flock_propose",
-                        {"flock": self.announce, "reason": f"shares {best[1]:.1f} m of its way"},
-                    )
+        best: tuple[int, float] | None = None  # (flock, shared)
+        for nb in neighbours:
+            s = way.shared(nb, params.join_angle_deg, way.radius)
+            if s < params.join_shared_m:
+                continue
+            f = nb.flock if nb.flock else dynamic_flock_id(min(nb.id, self.uav_id))
+            if now - self._blocked.get(f, -math.inf) < REJOIN_BLOCK_S:
+                continue
+            if nb.flock and not _within_size(self.uav_id, by_flock.get(nb.flock, []), params):
+                continue  # full: the street takes no more
+            if best is None or _leader(f) < _leader(best[0]):
+                best = (f, s)
+        old = self.announce
+        self.announce = 0 if best is None else best[0]
+        if best is None:
+            return
+        why = f"shares {best[1]:.1f} m of its way"
+        if self.announce != old:
+            notes.append(("flock_propose", {"flock": self.announce, "reason": why}))
+        members = by_flock.get(self.announce, [])
+        if members and not _within_size(self.uav_id, members, params):
+            self._blocked[self.announce] = now
+            notes.append(("flock_full", {"flock": self.announce}))
+            self.announce = 0
+            return
+        if members:
+            self.confirmed = True
+            self.joined_s = now
+            self._members = {nb.id for nb in members}
+            notes.append(
+                (
+                    "flock_join",
+                    {"flock": self.announce, "members": sorted(self._members), "reason": why},
                 )
-            members = [nb for nb in neighbours if self.announce and nb.flock == self.announce]
-            if members and not _within_size(self.uav_id, members, params):
-                self._blocked[self.announce] = now
-                notes.append(("flock_full", {"flock": self.announce}))
-                self.announce = 0
-                members = []
-            if members:
-                self.confirmed = True
-                self.joined_s = now
-                self._members = {nb.id for nb in members}
-                notes.append(
-                    (
-                        "flock_join",
-                        {
-                            "flock": self.announce,
-                            "members": sorted(self._members),
-                            "reason": f"shares {best[1]:.1f} m of its way" if best else "",
-                        },
-                    )
-                )
+            )
 
-        # --- Former members: not avoided while the two separate, for a while (clean leave).
+    def _not_avoided(
+        self,
+        now: float,
+        velocity: Vec2,
+        neighbours: Sequence[NeighbourEstimate],
+        params: BehaviourParams,
+    ) -> set[int]:
+        """Former members not avoided now: the two separate, for a while (a clean leave)."""
         excluded: set[int] = set()
         vx, vy = velocity
         for nb in neighbours:
@@ -266,13 +287,25 @@ class DynamicFlock:
             separating = ox * (vx - wx) + oy * (vy - wy) >= 0.0
             if separating and nb.distance_m > params.min_flock_distance_m:
                 excluded.add(nb.id)
-        for k in [k for k, t in self._blocked.items() if now - t >= REJOIN_BLOCK_S]:
-            del self._blocked[k]
-        mates = excluded | self._members if self.confirmed else excluded
-        return FlockUpdate(
-            self.announce,
-            self.announce if self.confirmed else 0,
-            frozenset(excluded),
-            tuple(notes),
-            frozenset(mates),
+        return excluded
+
+
+@dataclass(frozen=True, slots=True)
+class _Way:
+    """This UAV's way: where it is, where it goes, the flock's radius."""
+
+    position: Vec2
+    goal: Vec2
+    radius: float
+
+    def shared(self, nb: NeighbourEstimate, angle_deg: float, near: float) -> float:
+        """The stretch of its way ``nb`` shares with mine (0: not a partner)."""
+        if nb.mission_state != _FLYING or nb.goal_ne is None:
+            return 0.0
+        if nb.flock != 0 and not is_dynamic(nb.flock):
+            return 0.0  # a fixed flock of the profiles takes nobody in
+        if not _heading_ok(self.position, self.goal, nb.position_ne, nb.goal_ne, angle_deg):
+            return 0.0
+        return shared_stretch_m(
+            self.position, self.goal, nb.position_ne, nb.goal_ne, self.radius, near
         )
