@@ -26,7 +26,7 @@ from swarm_agent.analysis.metrics import (
 )
 from swarm_agent.analysis.outputs import write_run_outputs
 from swarm_agent.analysis.trajectory import Trajectory, TrajectoryRecorder
-from swarm_agent.config.plan import plan_run
+from swarm_agent.config.plan import RunPlan, plan_run
 from swarm_agent.config.scenario import Scenario, load_scenario
 from swarm_agent.core import messages as msg
 from swarm_agent.core.geo import Origin
@@ -89,41 +89,7 @@ async def simulate(
     plan = plan_run(scenario)
     origin = plan.origin
     uavs = plan.uavs
-    params = {u.id: u.params for u in plan.uavs}
-    specs = [
-        VehicleSpec(
-            id=u.id,
-            start_ne=u.start_ne,
-            gps_hacc_m=params[u.id].gps_hacc_m,
-            limits=VehicleLimits(
-                max_accel_mps2=params[u.id].max_accel_mps2, jerk_mps3=params[u.id].jerk_mps3
-            ),
-        )
-        for u in uavs
-    ]
-    # The base station is one more radio in the world, at the origin, that never flies.
-    base_index = len(specs)
-    specs.append(VehicleSpec(id=BASE_STATION_ID, start_ne=(0.0, 0.0)))
-    w = scenario.world
-    radio_timing: dict[str, Any] = {}
-    if w.latency_s:
-        radio_timing["radio_latency_s"] = float(w.latency_s)
-    if w.jitter_s:
-        radio_timing["radio_jitter_s"] = float(w.jitter_s)
-    world = SimWorld(
-        specs,
-        (origin.lat_deg, origin.lon_deg, origin.alt_amsl_m),
-        seed,
-        gps=w.gps,
-        packet_loss=w.packet_loss,
-        sample_hz=sample_hz,
-        keep_history=False,
-        wind_ne_mps=(float(w.wind_mps[0]), float(w.wind_mps[1])),
-        gust_std_mps=float(w.gust_mps),
-        radio_channel=w.radio_channel,
-        gps_params=GpsParams(common_share=float(w.gps_common_share)),
-        **radio_timing,
-    )
+    world, base_index = _world(scenario, plan, seed, sample_hz)
     keyring = _keyring(seed)
     # Injected faults (scenario [[fault]] tables): wrappers of radio, vehicle and clock.
     faults = FaultPlan(scenario.fault, seed, world=world, origin=origin)
@@ -131,31 +97,7 @@ async def simulate(
     def wall() -> float:
         return SIM_EPOCH_S + loop.time()
 
-    agents: list[Agent] = []
-    for k, u in enumerate(uavs):
-        p = u.params
-        cfg = AgentConfig(
-            uav_id=u.id,
-            origin=origin,
-            goals_ne=u.goals_ne,
-            params=p,
-            flock=u.flock,
-            safety=SafetyLimits(
-                geofence_radius_m=u.geofence_radius_m,
-                min_altitude_m=u.min_altitude_m,
-                max_altitude_m=u.max_altitude_m,
-            ),
-            logging=LogSettings(dir=log_dir, console=False),
-            setpoint_hz=(
-                float(w.setpoint_hz)
-                if w.setpoint_hz is not None
-                else max(10.0, 1.0 / p.planner_period_s)
-            ),
-        )
-        vehicle = faults.vehicle(u.id, world.vehicle(k))
-        radio = faults.radio(u.id, world.radio(k))
-        agents.append(Agent(cfg, vehicle, radio, keyring, wall=faults.wall(u.id, wall)))
-
+    agents = _agents(scenario, plan, world, faults, keyring, wall, log_dir)
     uav_ids = [u.id for u in uavs]
     recorder = TrajectoryRecorder(uav_ids, extra_columns=("speed_mps",), period_s=1.0 / sample_hz)
     n = len(uav_ids)
@@ -260,6 +202,105 @@ async def simulate(
         for t, a in zip(tasks, agents, strict=True)
     ]
     traj = recorder.trajectory()
+    metrics = _metrics(scenario, seed, plan, world, faults, traj, results, timed_out)
+    return SimRun(scenario, seed, traj, results, metrics, timed_out)
+
+
+def _world(scenario: Scenario, plan: RunPlan, seed: int, sample_hz: float) -> tuple[SimWorld, int]:
+    """The simulated world of ``plan``'s UAVs plus the base station's radio (its index)."""
+    origin = plan.origin
+    uavs = plan.uavs
+    params = {u.id: u.params for u in plan.uavs}
+    specs = [
+        VehicleSpec(
+            id=u.id,
+            start_ne=u.start_ne,
+            gps_hacc_m=params[u.id].gps_hacc_m,
+            limits=VehicleLimits(
+                max_accel_mps2=params[u.id].max_accel_mps2, jerk_mps3=params[u.id].jerk_mps3
+            ),
+        )
+        for u in uavs
+    ]
+    # The base station is one more radio in the world, at the origin, that never flies.
+    base_index = len(specs)
+    specs.append(VehicleSpec(id=BASE_STATION_ID, start_ne=(0.0, 0.0)))
+    w = scenario.world
+    radio_timing: dict[str, Any] = {}
+    if w.latency_s:
+        radio_timing["radio_latency_s"] = float(w.latency_s)
+    if w.jitter_s:
+        radio_timing["radio_jitter_s"] = float(w.jitter_s)
+    world = SimWorld(
+        specs,
+        (origin.lat_deg, origin.lon_deg, origin.alt_amsl_m),
+        seed,
+        gps=w.gps,
+        packet_loss=w.packet_loss,
+        sample_hz=sample_hz,
+        keep_history=False,
+        wind_ne_mps=(float(w.wind_mps[0]), float(w.wind_mps[1])),
+        gust_std_mps=float(w.gust_mps),
+        radio_channel=w.radio_channel,
+        gps_params=GpsParams(common_share=float(w.gps_common_share)),
+        **radio_timing,
+    )
+    return world, base_index
+
+
+def _agents(
+    scenario: Scenario,
+    plan: RunPlan,
+    world: SimWorld,
+    faults: FaultPlan,
+    keyring: msg.Keyring,
+    wall: Callable[[], float],
+    log_dir: Path | None,
+) -> list[Agent]:
+    """One agent per UAV of ``plan`` on its simulated vehicle and radio (faults wrapped)."""
+    origin = plan.origin
+    w = scenario.world
+    agents: list[Agent] = []
+    for k, u in enumerate(plan.uavs):
+        p = u.params
+        cfg = AgentConfig(
+            uav_id=u.id,
+            origin=origin,
+            goals_ne=u.goals_ne,
+            params=p,
+            flock=u.flock,
+            safety=SafetyLimits(
+                geofence_radius_m=u.geofence_radius_m,
+                min_altitude_m=u.min_altitude_m,
+                max_altitude_m=u.max_altitude_m,
+            ),
+            logging=LogSettings(dir=log_dir, console=False),
+            setpoint_hz=(
+                float(w.setpoint_hz)
+                if w.setpoint_hz is not None
+                else max(10.0, 1.0 / p.planner_period_s)
+            ),
+        )
+        vehicle = faults.vehicle(u.id, world.vehicle(k))
+        radio = faults.radio(u.id, world.radio(k))
+        agents.append(Agent(cfg, vehicle, radio, keyring, wall=faults.wall(u.id, wall)))
+    return agents
+
+
+def _metrics(
+    scenario: Scenario,
+    seed: int,
+    plan: RunPlan,
+    world: SimWorld,
+    faults: FaultPlan,
+    traj: Trajectory,
+    results: Sequence[AgentResult],
+    timed_out: bool,
+) -> dict[str, Any]:
+    """The run's ``metrics.json`` document: distances, outcomes and the extras the
+    scenario asks for (landing, dynamic flocks, faults), the radio's counts."""
+    uavs = plan.uavs
+    params = {u.id: u.params for u in plan.uavs}
     outcomes = [
         UavOutcome(
             id=r.uav_id,
@@ -316,7 +357,7 @@ async def simulate(
     if scenario.fault:
         metrics["faults"] = faults.report(traj, uav_specs, outcomes)
     metrics["simulated_s"] = round(float(traj.t_s[-1]) if len(traj.t_s) else 0.0, 3)
-    return SimRun(scenario, seed, traj, results, metrics, timed_out)
+    return metrics
 
 
 def ideal_time_s(start: Any, goals: Any, params: Any) -> float:
