@@ -247,6 +247,29 @@ def load_grid(path: str | Path) -> Grid:
         data, ("name", "description", "repeat", "seed_base", "setup", "product", "group"), str(path)
     )
     base = path.parent
+    setups = _listed_setups(data, base, path) + _product_setups(data, base, path)
+    if not setups:
+        raise GridError(f"{path}: no setups (add [[setup]] or [[product]] tables)")
+    seen: set[str] = set()
+    for s in setups:
+        if s.name in seen:
+            raise GridError(f"{path}: duplicate setup name {s.name!r}")
+        seen.add(s.name)
+
+    styles = _group_styles(data, setups, path)
+    repeat: int | None = data.get("repeat")
+    seed_base: int | None = data.get("seed_base")
+    for key, number, low in (("repeat", repeat, 1), ("seed_base", seed_base, 0)):
+        if number is not None and (
+            not isinstance(number, int) or isinstance(number, bool) or number < low
+        ):
+            raise GridError(f"{path}: {key} must be an integer ≥ {low}, got {number!r}")
+    name = data.get("name", path.stem)
+    return Grid(str(name), path, tuple(setups), styles, repeat, seed_base)
+
+
+def _listed_setups(data: Mapping[str, Any], base: Path, path: Path) -> list[Setup]:
+    """The ``[[setup]]`` tables: one scenario each, or a list of paths and patterns."""
     setups: list[Setup] = []
     for k, raw in enumerate(data.get("setup", [])):
         where = f"{path}: setup #{k + 1}"
@@ -279,6 +302,12 @@ def load_grid(path: str | Path) -> Grid:
             for m in matches:
                 rel = os.path.relpath(m, base)
                 setups.append(_make_setup(Path(m), rel, None, group, overrides, where))
+    return setups
+
+
+def _product_setups(data: Mapping[str, Any], base: Path, path: Path) -> list[Setup]:
+    """The ``[[product]]`` tables: one scenario under every combination of ``vary``."""
+    setups: list[Setup] = []
     for k, raw in enumerate(data.get("product", [])):
         where = f"{path}: product #{k + 1}"
         table = _table(raw, where)
@@ -307,14 +336,13 @@ def load_grid(path: str | Path) -> Grid:
             setups.append(
                 _make_setup(scen, str(ref), name, _opt_str(table, "group", where), overrides, where)
             )
-    if not setups:
-        raise GridError(f"{path}: no setups (add [[setup]] or [[product]] tables)")
-    seen: set[str] = set()
-    for s in setups:
-        if s.name in seen:
-            raise GridError(f"{path}: duplicate setup name {s.name!r}")
-        seen.add(s.name)
+    return setups
 
+
+def _group_styles(
+    data: Mapping[str, Any], setups: Sequence[Setup], path: Path
+) -> dict[str, GroupStyle]:
+    """The ``[[group]]`` tables, and a default style for every other group of ``setups``."""
     styles: dict[str, GroupStyle] = {}
     for k, raw in enumerate(data.get("group", [])):
         where = f"{path}: group #{k + 1}"
@@ -334,15 +362,7 @@ def load_grid(path: str | Path) -> Grid:
         if gname not in styles:
             styles[gname] = default_group_style(gname, [s for s in setups if s.group == gname])
 
-    repeat: int | None = data.get("repeat")
-    seed_base: int | None = data.get("seed_base")
-    for key, number, low in (("repeat", repeat, 1), ("seed_base", seed_base, 0)):
-        if number is not None and (
-            not isinstance(number, int) or isinstance(number, bool) or number < low
-        ):
-            raise GridError(f"{path}: {key} must be an integer ≥ {low}, got {number!r}")
-    name = data.get("name", path.stem)
-    return Grid(str(name), path, tuple(setups), styles, repeat, seed_base)
+    return styles
 
 
 def default_group_style(name: str, setups: Sequence[Setup]) -> GroupStyle:

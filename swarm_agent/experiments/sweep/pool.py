@@ -156,6 +156,18 @@ def _sweep(
     batch: int | None,
 ) -> SweepResult:
     out.mkdir(parents=True, exist_ok=True)
+    _write_sweep_record(grid, out, repeat, seed_base)
+    runs_csv = out / "runs.csv"
+    done = _resume_run_log(runs_csv)
+    tasks = _tasks(out, setups, repeat, seed_base, done, runner, keep_runs, figures)
+    skipped = len(setups) * repeat - len(tasks)
+    failed = _execute(grid.name, runs_csv, tasks, jobs, progress, client, batch)
+    summary = write_report(out)
+    return SweepResult(out, len(tasks), skipped, failed, summary)
+
+
+def _write_sweep_record(grid: Grid, out: Path, repeat: int, seed_base: int) -> None:
+    """``sweep.json``: the grid, its setups and groups, as this sweep ran them."""
     atomic_write(
         out / "sweep.json",
         json.dumps(
@@ -172,17 +184,30 @@ def _sweep(
         + "\n",
     )
 
-    runs_csv = out / "runs.csv"
-    done: set[tuple[str, int]] = set()
-    if runs_csv.exists():
-        old = read_runs(runs_csv)
-        kept = [r for r in old if r["status"] == "ok"]
-        done = {(r["setup"], r["seed"]) for r in kept}
-        # Drop failed rows (they are retried) and any torn line, atomically.
-        atomic_write(runs_csv, csv_header() + "".join(csv_line(r) for r in kept))
-    else:
-        atomic_write(runs_csv, csv_header())
 
+def _resume_run_log(runs_csv: Path) -> set[tuple[str, int]]:
+    """The (setup, seed) runs already done; failed rows and a torn last line dropped."""
+    if not runs_csv.exists():
+        atomic_write(runs_csv, csv_header())
+        return set()
+    kept = [r for r in read_runs(runs_csv) if r["status"] == "ok"]
+    # Drop failed rows (they are retried) and any torn line, atomically.
+    atomic_write(runs_csv, csv_header() + "".join(csv_line(r) for r in kept))
+    return {(r["setup"], r["seed"]) for r in kept}
+
+
+def _tasks(
+    out: Path,
+    setups: Sequence[Setup],
+    repeat: int,
+    seed_base: int,
+    done: set[tuple[str, int]],
+    runner: Runner,
+    keep_runs: bool,
+    figures: bool,
+) -> list[Task]:
+    """The runs still to do, seed-major (an interrupted sweep has every setup at about the
+    same repetition count); a setup with overrides gets its derived scenario file."""
     tasks = []
     for s in setups:
         path = s.scenario
@@ -202,10 +227,21 @@ def _sweep(
                     s.name, s.group, s.scenario_ref, path, seed, s.params, run_dir, figures, runner
                 )
             )
-    # Seed-major: an interrupted sweep has every setup at about the same repetition count.
     tasks.sort(key=lambda t: t.seed)
-    skipped = len(setups) * repeat - len(tasks)
+    return tasks
 
+
+def _execute(
+    name: str,
+    runs_csv: Path,
+    tasks: list[Task],
+    jobs: int,
+    progress: bool,
+    client: Any,
+    batch: int | None,
+) -> int:
+    """Run ``tasks`` (on the cluster, in this process, or in a process pool), appending
+    each finished row to ``runs_csv``; the number of failed runs."""
     failed = 0
     fd = os.open(runs_csv, os.O_WRONLY | os.O_APPEND)
     try:
@@ -220,7 +256,7 @@ def _sweep(
             from swarm_agent.experiments.sweep import cluster as sweep_cluster
 
             with _progress(progress) as bar:
-                tid = bar.add_task(grid.name, total=len(tasks), failed=0)
+                tid = bar.add_task(name, total=len(tasks), failed=0)
                 sweep_cluster.run_batches(
                     client,
                     tasks,
@@ -230,7 +266,7 @@ def _sweep(
                 )
         elif jobs == 1 or len(tasks) <= 1:
             with _progress(progress) as bar:
-                tid = bar.add_task(grid.name, total=len(tasks), failed=0)
+                tid = bar.add_task(name, total=len(tasks), failed=0)
                 for task in tasks:
                     record(execute(task))
                     bar.update(tid, advance=1, failed=failed)
@@ -240,7 +276,7 @@ def _sweep(
                 # Submit (and so start the workers) before the progress bar's thread exists.
                 futures: list[Future[dict[str, Any]]] = [pool.submit(execute, t) for t in tasks]
                 with _progress(progress) as bar:
-                    tid = bar.add_task(grid.name, total=len(tasks), failed=0)
+                    tid = bar.add_task(name, total=len(tasks), failed=0)
                     for fut in as_completed(futures):
                         record(fut.result())
                         bar.update(tid, advance=1, failed=failed)
@@ -248,6 +284,4 @@ def _sweep(
                 pool.shutdown(wait=True, cancel_futures=True)
     finally:
         os.close(fd)
-
-    summary = write_report(out)
-    return SweepResult(out, len(tasks), skipped, failed, summary)
+    return failed
