@@ -238,8 +238,10 @@ class VehicleArrayModel:
     Vertical control is simpler: ``v_z = clip(k_z·error, climb, descent)`` tracked
     with an acceleration limit. Ground is at each vehicle's starting ``down``.
 
-    Commands take a vehicle index and raise ``CommandRejected`` when the vehicle
-    would refuse them; ``step(dt)`` advances all vehicles.
+    Commands take a vehicle index and put it into a mode; they check their arguments
+    (``CommandRejected``) but not whether PX4 would take them, and ``step(dt)`` moves
+    the vehicles without ever changing a mode: those rules (offboard entry and loss,
+    the end of a take-off or a landing, disarming) are ``swarm_agent.sim.px4_rules``.
     """
 
     K_P = 16.0
@@ -259,8 +261,6 @@ class VehicleArrayModel:
     ORBIT_CAP_IN_POSITION = False
     """Whether the cap also applies to offboard setpoints (POSITION), not only to the
     autopilot's own hold (see above); off."""
-    TAKEOFF_REACHED_M = 0.2
-    """Take-off ends (mode HOLD) within this of the altitude, slower than 0.2 m/s."""
 
     def __init__(
         self,
@@ -273,7 +273,6 @@ class VehicleArrayModel:
         gust_tau_s: float = 2.0,
         drag_per_s: float = 0.3,
         observer_tau_s: float = 1.0,
-        offboard_timeout_s: float = 1.0,
     ) -> None:
         pos = np.array(positions_ned, dtype=np.float64)
         if pos.ndim != 2 or pos.shape[1] != 3 or pos.shape[0] == 0:
@@ -294,7 +293,6 @@ class VehicleArrayModel:
         for name, value in (
             ("gust_tau_s", gust_tau_s),
             ("observer_tau_s", observer_tau_s),
-            ("offboard_timeout_s", offboard_timeout_s),
         ):
             if not math.isfinite(value) or value <= 0:
                 raise ValueError(f"{name}: must be finite and > 0, got {value}")
@@ -357,7 +355,6 @@ class VehicleArrayModel:
         self.gust_tau = gust_tau_s
         self.drag = drag_per_s
         self.observer_tau = observer_tau_s
-        self.offboard_timeout = offboard_timeout_s
 
         # The kinematic state: numpy arrays, or (``_rows``, n <= SCALAR_MAX_VEHICLES)
         # rows of plain floats with the arrays built only when read (``pos`` etc.).
@@ -374,12 +371,10 @@ class VehicleArrayModel:
         self.cmd_setpoint = pos.copy()
         """Last offboard setpoint (flown in POSITION)."""
         self.cmd_speed = np.full(n, 1.0)
-        self.setpoint_age = np.full(n, np.inf)
-        """Seconds since the last offboard setpoint."""
         self.hold_point = pos.copy()
         """Target of TAKEOFF, HOLD and LAND (horizontal, and vertical for the first two)."""
         self.mode_timer = np.zeros(n)
-        """Spool-up time in TAKEOFF; time on the ground in LAND."""
+        """Spool-up time in TAKEOFF."""
         self.est_offset = np.zeros((n, 3))
         """Estimate minus truth, as of the last step (the GPS error)."""
         self.gust = np.zeros((n, 2))
@@ -397,19 +392,13 @@ class VehicleArrayModel:
 
     def disarm(self, i: int) -> None:
         self._check(i)
-        if self.mode[i] != _GROUND:
-            raise CommandRejected(
-                f"vehicle {i}: refusing to disarm in flight ({self.mode_name(i)})"
-            )
         self.armed[i] = False
 
     def takeoff(self, i: int, altitude_m: float) -> None:
-        """Climb to ``altitude_m`` above the origin (down = −altitude), then HOLD."""
+        """Spool up and climb to ``altitude_m`` above the origin (down = −altitude)."""
         self._check(i)
         if not math.isfinite(altitude_m) or altitude_m <= 0:
             raise CommandRejected(f"takeoff altitude must be > 0 m, got {altitude_m}")
-        if not self.armed[i]:
-            raise CommandRejected(f"vehicle {i}: takeoff refused, not armed")
         if -altitude_m >= self.ground_d[i]:
             raise CommandRejected(
                 f"vehicle {i}: takeoff altitude {altitude_m} m is not above the ground "
@@ -433,14 +422,10 @@ class VehicleArrayModel:
             raise CommandRejected(f"setpoint speed must be > 0 m/s, got {speed_mps}")
         self.cmd_setpoint[i] = p
         self.cmd_speed[i] = speed_mps
-        self.setpoint_age[i] = 0.0
 
     def start_offboard(self, i: int) -> None:
+        """Fly the offboard setpoint (POSITION)."""
         self._check(i)
-        if not self.armed[i]:
-            raise CommandRejected(f"vehicle {i}: offboard refused, not armed")
-        if self.setpoint_age[i] > self.offboard_timeout:
-            raise CommandRejected(f"vehicle {i}: offboard refused, no setpoint streamed")
         self.mode[i] = _POSITION
 
     def hold(self, i: int) -> None:
@@ -450,7 +435,7 @@ class VehicleArrayModel:
             return
         mask = np.zeros(self.n, dtype=np.bool_)
         mask[i] = True
-        self._enter_hold(mask)
+        self.enter_hold(mask)
 
     def land(self, i: int) -> None:
         self._check(i)
@@ -459,11 +444,7 @@ class VehicleArrayModel:
         est = self.pos[i] + self.est_offset[i]
         stop = self._stop_point(np.array([i]))[0]
         self.hold_point[i] = (stop[0], stop[1], est[2])
-        self.mode_timer[i] = 0.0
         self.mode[i] = _LAND
-
-    def mode_name(self, i: int) -> str:
-        return Mode(int(self.mode[i])).name
 
     def in_air(self) -> BoolArray:
         """Vehicles more than 5 cm above their ground."""
@@ -532,7 +513,8 @@ class VehicleArrayModel:
         d = stopping_distance_from(speed, a_along, self.a_max[idx], self.j_stop[idx])
         return np.asarray(self.pos[idx, :2] + self.est_offset[idx, :2] + direction * d[:, None])
 
-    def _enter_hold(self, mask: BoolArray) -> None:
+    def enter_hold(self, mask: BoolArray) -> None:
+        """Vehicles ``mask`` brake to a stop and hold there (HOLD)."""
         idx = np.flatnonzero(mask)
         if idx.size == 0:
             return
@@ -542,6 +524,27 @@ class VehicleArrayModel:
         est_d = self.pos[idx, 2] + self.est_offset[idx, 2]
         self.hold_point[idx, 2] = np.where(from_takeoff, self.hold_point[idx, 2], est_d)
         self.mode[idx] = _HOLD
+
+    def end_takeoff(self, mask: BoolArray) -> None:
+        """Vehicles ``mask`` (in TAKEOFF) hold at the take-off altitude (HOLD)."""
+        self.mode[mask] = _HOLD
+
+    def touch_down(self, mask: BoolArray) -> None:
+        """Vehicles ``mask`` (landing, on the ground) stop: motors idle (GROUND)."""
+        idx = np.flatnonzero(mask)
+        self.mode[idx] = _GROUND
+        self.dist_est[idx] = 0.0
+        if self._rows:
+            zero = (0.0, 0.0, 0.0)
+            for i in idx.tolist():
+                self._v[i] = zero
+                self._a[i] = zero
+            self._vel = self._acc = None
+        else:
+            assert self._vel is not None and self._acc is not None
+            self._vel[idx] = 0.0
+            self._acc[idx] = 0.0
+        self.hold_point[idx] = self.pos[idx]
 
     def step(self, dt: float, est_offset_ned: FloatArray | None = None) -> None:
         """Advance every vehicle by ``dt`` seconds.
@@ -554,7 +557,6 @@ class VehicleArrayModel:
         if est_offset_ned is not None:
             self.est_offset = est_offset_ned
         self.time_s += dt
-        self.setpoint_age += dt
         rows = self.n <= SCALAR_MAX_VEHICLES
         if rows != self._rows:
             self._set_rows(rows)
@@ -565,15 +567,8 @@ class VehicleArrayModel:
 
     def _step_arrays(self, dt: float) -> None:
         mode = self.mode
-        # Offboard failsafe: no setpoint for too long -> HOLD (PX4 COM_OF_LOSS_T).
         counts = np.bincount(mode, minlength=5)
         position = mode == _POSITION
-        if counts[_POSITION]:
-            lost = position & (self.setpoint_age > self.offboard_timeout)
-            if lost.any():
-                self._enter_hold(lost)
-                position = mode == _POSITION
-                counts = np.bincount(mode, minlength=5)
         takeoff = mode == _TAKEOFF
         if counts[_TAKEOFF]:
             self.mode_timer[takeoff] += dt
@@ -585,7 +580,7 @@ class VehicleArrayModel:
         else:
             airborne = mode != _GROUND
         self._move_arrays(dt, position, takeoff, airborne, counts)
-        self._after_move(dt, takeoff, airborne, counts)
+        self._ground_contact(airborne)
 
     def _disturbance(self, dt: float, airborne: BoolArray) -> FloatArray | None:
         """Advance gusts and the disturbance observer; the disturbance acceleration
@@ -727,16 +722,6 @@ class VehicleArrayModel:
         """
         n = self.n
         modes = self.mode.tolist()
-        # Offboard failsafe: no setpoint for too long -> HOLD (PX4 COM_OF_LOSS_T).
-        if _POSITION in modes:
-            timeout = self.offboard_timeout
-            ages = self.setpoint_age.tolist()
-            lost = [i for i in range(n) if modes[i] == _POSITION and ages[i] > timeout]
-            if lost:
-                mask = np.zeros(n, dtype=np.bool_)
-                mask[lost] = True
-                self._enter_hold(mask)
-                modes = self.mode.tolist()
         consts = self._row_consts
         if _TAKEOFF in modes:
             timers = self.mode_timer
@@ -924,97 +909,32 @@ class VehicleArrayModel:
                 v0 += g[0] * dt
                 v1 += g[1] * dt
             p2 = p2 + v2 * dt
-            m = modes[i]
             g_d = ground[i]
             # Ground contact: nothing sinks below its ground.
-            below = p2 >= g_d
-            if below:
+            if p2 >= g_d:
                 p2 = g_d
                 v2 = v2 if not v2 >= 0.0 else 0.0
                 a2 = a2 if not a2 >= 0.0 else 0.0
-            p = (p0 + v0 * dt, p1 + v1 * dt, p2)
-            if m == _LAND:
-                if below:
-                    t = self.mode_timer.item(i) + dt
-                    self.mode_timer[i] = t
-                    if t >= self.land_detect_s.item(i):
-                        # Touch-down detected.
-                        self.mode[i] = _GROUND
-                        self.dist_est[i] = 0.0
-                        self.hold_point[i] = p
-                        new_acc[i] = zero
-                        new_vel.append(zero)
-                        new_pos.append(p)
-                        continue
-                else:
-                    self.mode_timer[i] = 0.0
-            elif m == _TAKEOFF and abs(p2 + off[i][2] - holds[i][2]) < self.TAKEOFF_REACHED_M:
-                # Take-off ends at the altitude, hovering.
-                if _slower_than(v0, v1, v2, 0.2):
-                    self.mode[i] = _HOLD
             new_acc[i] = (a0, a1, a2)
             new_vel.append((v0, v1, v2))
-            new_pos.append(p)
+            new_pos.append((p0 + v0 * dt, p1 + v1 * dt, p2))
         self._p, self._v, self._a = new_pos, new_vel, new_acc
         self._pos = self._vel = self._acc = None
 
-    def _after_move(
-        self, dt: float, takeoff: BoolArray, airborne: BoolArray, counts: npt.NDArray[np.intp]
-    ) -> None:
-        """Ground contact, touch-down detection and the end of a take-off."""
-        mode = self.mode
+    def _ground_contact(self, airborne: BoolArray) -> None:
+        """Nothing sinks below its ground (rows on the ground are there already)."""
         new_pos, new_vel, new_acc = self.pos, self.vel, self.acc
-        # Ground contact: nothing sinks below its ground (rows on the ground are there).
         below = (new_pos[:, 2] >= self.ground_d) & airborne
         if below.any():
             new_pos[below, 2] = self.ground_d[below]
             new_vel[below, 2] = np.minimum(new_vel[below, 2], 0.0)
             new_acc[below, 2] = np.minimum(new_acc[below, 2], 0.0)
-        if counts[_LAND]:
-            land = mode == _LAND
-            touching = land & below
-            self.mode_timer[land & ~below] = 0.0
-            self.mode_timer[touching] += dt
-            landed = touching & (self.mode_timer >= self.land_detect_s)
-            if landed.any():
-                mode[landed] = _GROUND
-                new_vel[landed] = 0.0
-                new_acc[landed] = 0.0
-                self.dist_est[landed] = 0.0
-                self.hold_point[landed] = new_pos[landed]
-
-        # Take-off ends at the altitude, hovering.
-        if counts[_TAKEOFF]:
-            est_d = new_pos[:, 2] + self.est_offset[:, 2]
-            speed = np.sqrt(np.einsum("ij,ij->i", new_vel, new_vel))
-            reached = (
-                takeoff
-                & airborne
-                & (np.abs(est_d - self.hold_point[:, 2]) < self.TAKEOFF_REACHED_M)
-                & (speed < 0.2)
-            )
-            if reached.any():
-                mode[reached] = _HOLD
 
 
 def _frozen(rows: list[tuple[float, float, float]]) -> FloatArray:
     arr = np.array(rows, dtype=np.float64)
     arr.flags.writeable = False
     return arr
-
-
-def _slower_than(vx: float, vy: float, vz: float, limit: float) -> bool:
-    """``sqrt(einsum(v, v)) < limit`` as the array step computes it.
-
-    einsum's sum of three squares may round differently from a plain sum, so only a
-    speed clearly away from the limit is decided in floats; one within rounding of it
-    goes to numpy itself.
-    """
-    speed = math.sqrt(vx * vx + vy * vy + vz * vz)
-    if abs(speed - limit) > 1e-9:
-        return speed < limit
-    v = np.array([[vx, vy, vz]])
-    return bool(np.sqrt(np.einsum("ij,ij->i", v, v))[0] < limit)
 
 
 @dataclass(frozen=True, slots=True)

@@ -16,6 +16,7 @@ from swarm_agent.sim.models import (
     Mode,
     VehicleArrayModel,
 )
+from swarm_agent.sim.px4_rules import Px4Rules
 from swarm_agent.vehicles.base import Telemetry, VehicleError
 
 #: Telemetry rate, Hz (MAVSDK's default position rate is similar).
@@ -29,7 +30,10 @@ class SimBody(Protocol):
     dt: float
     vehicles: VehicleArrayModel
     gps: GpsArrayModel
-    battery: FloatArray
+    px4: Px4Rules
+
+    @property
+    def battery(self) -> FloatArray: ...
 
     @property
     def running(self) -> bool: ...
@@ -75,6 +79,10 @@ class SimVehicle:
     def _check_running(self) -> None:
         if not self._world.running:
             raise VehicleError(f"{self._name()}: the simulated world is not running")
+
+    def _now(self) -> float:
+        """The autopilot's clock: the model time of the last physics step."""
+        return self._world.vehicles.time_s
 
     def _event(self) -> asyncio.Event:
         if self._closed_event is None:
@@ -123,13 +131,13 @@ class SimVehicle:
         self._check_link()
         if not bool(self._world.gps.has_fix[self._i]):
             raise VehicleError(f"{self._name()}: arming refused, no GPS fix yet")
-        self._world.vehicles.arm(self._i)
+        self._world.px4.arm(self._i, self._now())
 
     async def takeoff(self, altitude_m: float) -> None:
         self._check_link()
         self._check_running()
         try:
-            self._world.vehicles.takeoff(self._i, altitude_m)
+            self._world.px4.takeoff(self._i, altitude_m, self._now())
         except CommandRejected as exc:
             raise VehicleError(f"{self._name()}: {exc}") from None
         while True:
@@ -148,28 +156,30 @@ class SimVehicle:
         # The model flies the position itself (no P loop to feed forward): velocity ignored.
         self._check_link()
         try:
-            self._world.vehicles.set_setpoint(self._i, position_ned, speed_mps)
+            self._world.px4.setpoint(self._i, self._now(), position_ned, speed_mps)
         except CommandRejected as exc:
             raise VehicleError(f"{self._name()}: {exc}") from None
 
     async def start_offboard(self) -> None:
         self._check_link()
         try:
-            self._world.vehicles.start_offboard(self._i)
+            self._world.px4.start_offboard(self._i, self._now())
         except CommandRejected as exc:
             raise VehicleError(f"{self._name()}: {exc}") from None
 
     async def hold(self) -> None:
         self._check_link()
-        self._world.vehicles.hold(self._i)
+        self._world.px4.hold(self._i, self._now())
 
     async def land(self) -> None:
         self._check_link()
-        model = self._world.vehicles
-        if int(model.mode[self._i]) == Mode.GROUND:
+        if int(self._world.vehicles.mode[self._i]) == Mode.GROUND:
             return
         self._check_running()
-        model.land(self._i)
+        try:
+            self._world.px4.land(self._i, self._now())
+        except CommandRejected as exc:
+            raise VehicleError(f"{self._name()}: {exc}") from None
         while True:
             mode = await self._next_mode()
             if mode == Mode.GROUND:
@@ -183,7 +193,7 @@ class SimVehicle:
     async def disarm(self) -> None:
         self._check_link()
         try:
-            self._world.vehicles.disarm(self._i)
+            self._world.px4.disarm(self._i, self._now())
         except CommandRejected as exc:
             raise VehicleError(f"{self._name()}: {exc}") from None
 

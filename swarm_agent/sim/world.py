@@ -19,26 +19,13 @@ from swarm_agent.sim.models import (
     FloatArray,
     GpsArrayModel,
     GpsParams,
-    Mode,
     RadioLossModel,
     VehicleArrayModel,
     VehicleLimits,
 )
+from swarm_agent.sim.px4_rules import Px4Rules
 from swarm_agent.sim.vehicle import SimVehicle
 from swarm_agent.vehicles.sim_url import parse_url
-
-#: PX4-style flight-mode names reported for each model mode.
-FLIGHT_MODE_NAMES: dict[int, str] = {
-    Mode.GROUND: "READY",
-    Mode.TAKEOFF: "TAKEOFF",
-    Mode.POSITION: "OFFBOARD",
-    Mode.HOLD: "HOLD",
-    Mode.LAND: "LAND",
-}
-
-#: Battery drain, percent per second, in the air (≈ 20 min endurance) and armed on the ground.
-BATTERY_DRAIN_AIR_PCT_S = 100.0 / 1200.0
-BATTERY_DRAIN_IDLE_PCT_S = 0.01
 
 
 @dataclass(frozen=True, slots=True)
@@ -169,6 +156,8 @@ class SimWorld:
     loss model alone) or ``None``: shared for ``"xbee"``, off otherwise.
     Samples of the ground truth are taken at ``sample_hz`` and passed to listeners
     (``add_listener``) and, if ``keep_history``, appended to ``history``.
+    Every vehicle's autopilot follows PX4's rules (``px4``, ``swarm_agent.sim.px4_rules``)
+    with PX4's parameters, changed by ``px4_params``.
     """
 
     def __init__(
@@ -189,6 +178,7 @@ class SimWorld:
         radio_jitter_s: float = 0.001,
         gps_params: GpsParams | None = None,
         radio_channel: str | None = None,
+        px4_params: Mapping[str, float] | None = None,
     ) -> None:
         if isinstance(vehicles, bool):
             raise ValueError("vehicles: expected a count or a list of VehicleSpec")
@@ -269,7 +259,7 @@ class SimWorld:
                 range_m=radio_range_m,
                 host_jitter_s=self.dt,
             )
-        self.battery = np.array([s.battery_pct for s in specs], dtype=np.float64)
+        self.px4 = Px4Rules(self.vehicles, px4_params, battery_pct=[s.battery_pct for s in specs])
         self.keep_history = keep_history
         self.history: list[WorldSample] = []
         self.medium_stats = MediumStats()
@@ -341,6 +331,11 @@ class SimWorld:
     def radio_alive(self, i: int) -> bool:
         return not bool(self._radio_dead[i])
 
+    @property
+    def battery(self) -> FloatArray:
+        """Battery remaining of every vehicle, percent."""
+        return self.px4.battery_pct
+
     # -- time ------------------------------------------------------------------------
     @property
     def running(self) -> bool:
@@ -385,13 +380,8 @@ class SimWorld:
         """One physics step of ``1/physics_hz`` (``run()`` calls this; tests may too)."""
         dt = self.dt
         vehicles = self.vehicles
-        vehicles.step(dt, None if self.gps.ideal else self.gps.offset)
+        self.px4.step(vehicles.time_s + dt, dt, None if self.gps.ideal else self.gps.offset)
         self.gps.step(dt, vehicles.pos, vehicles.vel)
-        in_air = vehicles.in_air()
-        drain = np.where(
-            in_air, BATTERY_DRAIN_AIR_PCT_S, np.where(vehicles.armed, BATTERY_DRAIN_IDLE_PCT_S, 0.0)
-        )
-        self.battery = np.maximum(self.battery - drain * dt, 0.0)
         if vehicles.time_s + 0.5 * dt >= self._samples_taken * self.sample_period:
             self._publish()
         if self._mode_watchers:
@@ -455,7 +445,7 @@ class SimWorld:
             ids=self.ids,
             position_ned=self.vehicles.pos.copy(),
             velocity_ned=self.vehicles.vel.copy(),
-            flight_modes=tuple(FLIGHT_MODE_NAMES[int(m)] for m in self.vehicles.mode),
+            flight_modes=self.px4.flight_modes(),
         )
 
     def reported(self, now: float) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -480,7 +470,7 @@ class SimWorld:
         return pos[i].tolist(), vel[i].tolist(), geo[i].tolist()
 
     def flight_mode(self, i: int) -> str:
-        return FLIGHT_MODE_NAMES[int(self.vehicles.mode[i])]
+        return self.px4.flight_mode(i)
 
     # -- radio medium ------------------------------------------------------------------
     def radio_opened(self, i: int) -> None:

@@ -3,9 +3,10 @@ components, so that an agent using MAVSDK flies it exactly as it would fly PX4.
 
 Two layers:
 
-- ``AutopilotCore`` — pure: PX4's command and flight-mode semantics on top of the
-  physics of :class:`swarm_agent.sim.models.VehicleArrayModel` (behind the small
-  ``_Physics`` adapter). No I/O, no clock: every call takes ``now``.
+- ``AutopilotCore`` — pure: MAVLink commands, modes and setpoints turned into the calls of
+  PX4's rules (:mod:`swarm_agent.sim.px4_rules`, the in-process world's too) over the
+  physics of :class:`swarm_agent.sim.models.VehicleArrayModel`. No I/O, no clock:
+  every call takes ``now``.
 - ``AutopilotSim`` — the MAVLink face: a ``Mavsdk`` with ``ComponentType.AUTOPILOT``
   whose default server component (component id 1) carries ``TelemetryServer`` (position,
   home, GPS, battery, landed state...), ``ParamServer`` (the PX4 parameters below) and
@@ -20,27 +21,21 @@ says, and it ignores NAV_LAND. So every command is taken with
 custom mode into the heartbeat (``set_armed_state``/``set_flight_mode_internal``) and
 destroyed again, so that its own command handlers never answer anything.
 
-PX4 behaviour emulated (PX4 parameter names; all are served by ``ParamServer`` and
-can be set with ``--param NAME=VALUE`` or over MAVLink):
+PX4's behaviour (offboard entry and loss, hold, take-off and landing, auto-disarm,
+battery and its failsafe) is that of ``px4_rules``, with its parameters; all
+parameters are served by ``ParamServer`` and can be set with ``--param NAME=VALUE`` or
+over MAVLink. What is MAVLink's here:
 
-- ARM (MAV_CMD_COMPONENT_ARM_DISARM 400) on the ground; DISARM on the ground only.
-  Auto-disarm ``COM_DISARM_LAND`` s after landing and ``COM_DISARM_PRFLT`` s after
-  arming without taking off.
+- ARM/DISARM (MAV_CMD_COMPONENT_ARM_DISARM 400); a forced disarm (kill) in flight is
+  refused (not simulated).
 - TAKEOFF (MAV_CMD_NAV_TAKEOFF 22): climbs at ``MPC_TKO_SPEED`` to ``param7`` (metres
   AMSL, as MAVLink defines it; MAVSDK fills it for a non-PX4 autopilot, and this one
   reports MAV_AUTOPILOT_GENERIC) or, when param7 is NaN, ``MIS_TAKEOFF_ALT`` above
   home (what PX4 does); then HOLD.
-- LAND (MAV_CMD_NAV_LAND 21, or mode AUTO.LAND): descends at ``MPC_LAND_SPEED``;
-  ON_GROUND after touch-down.
+- LAND (MAV_CMD_NAV_LAND 21, or mode AUTO.LAND): descends at ``MPC_LAND_SPEED``.
 - DO_SET_MODE (176) with PX4 custom modes: OFFBOARD, HOLD (AUTO.LOITER), LAND,
-  TAKEOFF, and POSCTL/ALTCTL/MANUAL (a pilot taking over; flown as a hold).
-  OFFBOARD is refused (TEMPORARILY_REJECTED) unless armed and the position setpoint
-  stream has run for at least ``OFFBOARD_STREAM_S`` (1 s) at more than 2 Hz —
-  stricter than PX4, which wants only a recent setpoint, so that an agent which
-  passes here passes there.
-- In OFFBOARD, no setpoint for ``COM_OF_LOSS_T`` s (default 1 s) → HOLD (PX4's
-  offboard-loss failsafe with the action "hold"; PX4's default without RC differs by
-  version, hold is what the agent must survive).
+  TAKEOFF, and POSCTL/ALTCTL/MANUAL (a pilot taking over; flown as a hold). A refused
+  OFFBOARD is TEMPORARILY_REJECTED, other refusals DENIED.
 - Setpoints: SET_POSITION_TARGET_GLOBAL_INT (frames GLOBAL_INT = AMSL, and
   GLOBAL_RELATIVE_ALT_INT = above home) and SET_POSITION_TARGET_LOCAL_NED (frame
   LOCAL_NED, origin at home as PX4's EKF origin). Position only: velocity or
@@ -79,7 +74,9 @@ import numpy as np
 
 from swarm_agent.core.geo import Origin
 from swarm_agent.core.neighbours import Vec3
-from swarm_agent.sim.models import CommandRejected, VehicleArrayModel, VehicleLimits
+from swarm_agent.sim import px4_rules
+from swarm_agent.sim.models import CommandRejected, Mode, VehicleArrayModel, VehicleLimits
+from swarm_agent.sim.px4_rules import Px4Rules, TemporarilyRejected
 
 # MAVLink constants used here (common.xml).
 MAV_CMD_NAV_LAND = 21
@@ -119,113 +116,38 @@ PX4_MODES: dict[tuple[int, int], str] = {
 PILOT_MODES = ("HOLD", "POSCTL", "ALTCTL", "MANUAL")
 """Modes flown as "stop and hold where you are"."""
 
-#: PX4 parameters the simulator serves and obeys, with PX4's defaults unless noted.
-DEFAULT_PARAMS: dict[str, float] = {
+#: PX4 parameters of the vehicle and the commands, with PX4's defaults; the rules'
+#: own (``px4_rules.DEFAULT_PARAMS``) are served and obeyed too.
+VEHICLE_PARAMS: dict[str, float] = {
     "MIS_TAKEOFF_ALT": 2.5,
     "MPC_XY_VEL_MAX": 12.0,
     "MPC_TKO_SPEED": 1.5,
     "MPC_LAND_SPEED": 0.7,
-    "COM_OF_LOSS_T": 1.0,
-    "COM_DISARM_LAND": 2.0,
-    "COM_DISARM_PRFLT": 10.0,
 }
+DEFAULT_PARAMS: dict[str, float] = {**VEHICLE_PARAMS, **px4_rules.DEFAULT_PARAMS}
 STARTUP_ONLY_PARAMS = ("MPC_TKO_SPEED", "MPC_LAND_SPEED")
 """Read when the vehicle model is built; later changes are stored but not flown."""
 
-OFFBOARD_STREAM_S = 1.0
-OFFBOARD_MIN_RATE_HZ = 2.0
 PHYSICS_DT_S = 0.02
 STATE_PERIOD_S = 0.1
-BATTERY_DRAIN_PCT_PER_S = 0.05
-"""While armed: 100 % lasts 33 minutes."""
 
 
 def check_params(params: Mapping[str, float]) -> dict[str, float]:
     """DEFAULT_PARAMS updated with ``params``; ValueError naming an unknown or bad one."""
-    merged = dict(DEFAULT_PARAMS)
+    vehicle = dict(VEHICLE_PARAMS)
+    rules: dict[str, float] = {}
     for name, value in params.items():
         if name not in DEFAULT_PARAMS:
             raise ValueError(
                 f"unknown parameter {name!r} (known: {', '.join(sorted(DEFAULT_PARAMS))})"
             )
+        if name in px4_rules.DEFAULT_PARAMS:
+            rules[name] = value
+            continue
         if not math.isfinite(value) or value <= 0:
             raise ValueError(f"parameter {name}: must be a finite number > 0, got {value}")
-        merged[name] = float(value)
-    return merged
-
-
-class _Physics:
-    """The one-vehicle view of ``VehicleArrayModel`` the core needs (swap point)."""
-
-    def __init__(self, start_ned: Vec3, params: Mapping[str, float], seed: int) -> None:
-        limits = VehicleLimits(
-            takeoff_speed_mps=params["MPC_TKO_SPEED"], land_speed_mps=params["MPC_LAND_SPEED"]
-        )
-        self._m = VehicleArrayModel(
-            [start_ned],
-            limits,
-            rng=np.random.default_rng(seed),
-            offboard_timeout_s=params["COM_OF_LOSS_T"],
-        )
-        self.ground_down_m = float(start_ned[2])
-
-    @property
-    def mode(self) -> str:
-        """GROUND, TAKEOFF, POSITION, HOLD or LAND."""
-        return self._m.mode_name(0)
-
-    @property
-    def position(self) -> Vec3:
-        p = self._m.pos[0]
-        return (float(p[0]), float(p[1]), float(p[2]))
-
-    @property
-    def velocity(self) -> Vec3:
-        v = self._m.vel[0]
-        return (float(v[0]), float(v[1]), float(v[2]))
-
-    @property
-    def accel(self) -> Vec3:
-        a = self._m.acc[0]
-        return (float(a[0]), float(a[1]), float(a[2]))
-
-    @property
-    def armed(self) -> bool:
-        return bool(self._m.armed[0])
-
-    @property
-    def in_air(self) -> bool:
-        return bool(self._m.in_air()[0])
-
-    def arm(self) -> None:
-        self._m.arm(0)
-
-    def disarm(self) -> None:
-        self._m.disarm(0)
-
-    def takeoff(self, altitude_above_ground_m: float) -> None:
-        self._m.takeoff(0, altitude_above_ground_m - self.ground_down_m)
-
-    def set_setpoint(self, position_ned: Vec3, speed_mps: float) -> None:
-        self._m.set_setpoint(0, position_ned, speed_mps)
-
-    def set_speed_limit(self, speed_mps: float) -> None:
-        self._m.cmd_speed[0] = speed_mps
-
-    def set_offboard_timeout(self, timeout_s: float) -> None:
-        self._m.offboard_timeout = timeout_s
-
-    def start_offboard(self) -> None:
-        self._m.start_offboard(0)
-
-    def hold(self) -> None:
-        self._m.hold(0)
-
-    def land(self) -> None:
-        self._m.land(0)
-
-    def step(self, dt: float) -> None:
-        self._m.step(dt)
+        vehicle[name] = float(value)
+    return {**vehicle, **px4_rules.check_params(rules)}
 
 
 class AutopilotCore:
@@ -249,51 +171,50 @@ class AutopilotCore:
         self.home_ned: Vec3 = start_ned
         self.home_alt_amsl_m = home_alt_amsl_m
         """Altitude of home above mean sea level (NAV_TAKEOFF's param7 is AMSL)."""
-        self._phys = _Physics(start_ned, self.params, seed)
+        limits = VehicleLimits(
+            takeoff_speed_mps=self.params["MPC_TKO_SPEED"],
+            land_speed_mps=self.params["MPC_LAND_SPEED"],
+        )
+        self.model = VehicleArrayModel([start_ned], limits, rng=np.random.default_rng(seed))
+        self.px4 = Px4Rules(
+            self.model, {k: v for k, v in self.params.items() if k in px4_rules.DEFAULT_PARAMS}
+        )
+        self._ground_down_m = float(start_ned[2])
         self._last_step_s: float | None = None
-        self._setpoint_times: collections.deque[float] = collections.deque(maxlen=256)
-        self._stream_start_s: float | None = None
-        self._selected = "HOLD"
-        """Name shown for hold-like and ground phases (last mode chosen or reached)."""
-        self._prev_phys_mode = self._phys.mode
-        self._armed_s: float | None = None
-        self._landed_s: float | None = None
-        self._took_off = False
-        self.battery_pct = 100.0
         self.setpoint_ned: Vec3 | None = None
 
     # -- state ------------------------------------------------------------------------
     @property
     def position_ned(self) -> Vec3:
-        return self._phys.position
+        p = self.model.pos[0]
+        return (float(p[0]), float(p[1]), float(p[2]))
 
     @property
     def velocity_ned(self) -> Vec3:
-        return self._phys.velocity
+        v = self.model.vel[0]
+        return (float(v[0]), float(v[1]), float(v[2]))
 
     @property
     def accel_ned(self) -> Vec3:
-        return self._phys.accel
+        a = self.model.acc[0]
+        return (float(a[0]), float(a[1]), float(a[2]))
 
     @property
     def armed(self) -> bool:
-        return self._phys.armed
+        return bool(self.model.armed[0])
 
     @property
     def in_air(self) -> bool:
-        return self._phys.in_air
+        return self.model.in_air_at(0)
+
+    @property
+    def battery_pct(self) -> float:
+        return float(self.px4.battery_pct[0])
 
     @property
     def mode(self) -> str:
         """The PX4 mode name the heartbeat reports."""
-        phys = self._phys.mode
-        if phys == "TAKEOFF":
-            return "TAKEOFF"
-        if phys == "POSITION":
-            return "OFFBOARD"
-        if phys == "LAND":
-            return "LAND"
-        return self._selected
+        return self.px4.flight_mode(0)
 
     def reported_mode(self, now: float) -> str:
         """The mode the heartbeat reports at ``now``: ``mode`` as it was
@@ -314,45 +235,22 @@ class AutopilotCore:
     @property
     def landed_state(self) -> str:
         """MAV_LANDED_STATE name: ON_GROUND, TAKING_OFF, IN_AIR or LANDING."""
-        phys = self._phys.mode
-        if phys == "GROUND":
-            return "ON_GROUND"
-        if phys == "TAKEOFF":
-            return "TAKING_OFF"
-        if phys == "LAND":
-            return "LANDING"
-        return "IN_AIR" if self._phys.in_air else "ON_GROUND"
-
-    def stream_ok(self, now: float) -> bool:
-        """Position setpoints for the last OFFBOARD_STREAM_S at > 2 Hz, the last one recent."""
-        times = self._setpoint_times
-        if not times or self._stream_start_s is None:
-            return False
-        if now - times[-1] > self.params["COM_OF_LOSS_T"]:
-            return False
-        if now - self._stream_start_s < OFFBOARD_STREAM_S:
-            return False
-        recent = sum(1 for t in times if now - t <= OFFBOARD_STREAM_S)
-        return recent > OFFBOARD_MIN_RATE_HZ * OFFBOARD_STREAM_S
+        return self.px4.landed_state(0)
 
     # -- inputs -----------------------------------------------------------------------
     def set_param(self, name: str, value: float) -> None:
-        self.params.update(check_params({name: value}))
-        if name == "MPC_XY_VEL_MAX":
-            self._phys.set_speed_limit(value)
-        elif name == "COM_OF_LOSS_T":
-            self._phys.set_offboard_timeout(value)
+        self.params = check_params({**self.params, name: value})
+        if name in px4_rules.DEFAULT_PARAMS:
+            self.px4.set_param(name, value)
+        elif name == "MPC_XY_VEL_MAX":
+            self.model.cmd_speed[0] = value
 
     def handle_setpoint(self, now: float, position_ned: Vec3) -> None:
         """A position setpoint (mission NED) received at ``now``."""
         if not all(math.isfinite(c) for c in position_ned):
             return
-        times = self._setpoint_times
-        if not times or now - times[-1] > self.params["COM_OF_LOSS_T"]:
-            self._stream_start_s = now
-        times.append(now)
         self.setpoint_ned = position_ned
-        self._phys.set_setpoint(position_ned, self.params["MPC_XY_VEL_MAX"])
+        self.px4.setpoint(0, now, position_ned, self.params["MPC_XY_VEL_MAX"])
 
     def handle_command(self, now: float, command: int, p: Sequence[float]) -> tuple[int, str]:
         """Carry out COMMAND_LONG/INT ``command`` with params p1..p7 (NaN = unset).
@@ -364,13 +262,13 @@ class AutopilotCore:
             return self._arm_disarm(now, p[0] == 1.0, p[1] == FORCE_DISARM_MAGIC)
         if command == MAV_CMD_NAV_TAKEOFF:
             if not math.isfinite(p[6]):
-                return self._takeoff(self.params["MIS_TAKEOFF_ALT"])
+                return self._takeoff(now, self.params["MIS_TAKEOFF_ALT"])
             relative = p[6] - self.home_alt_amsl_m
             if relative <= 0:
                 return MAV_RESULT_DENIED, f"takeoff altitude {p[6]:g} m AMSL is not above home"
-            return self._takeoff(relative)
+            return self._takeoff(now, relative)
         if command == MAV_CMD_NAV_LAND:
-            return self._land()
+            return self._do(lambda: self.px4.land(0, now))
         if command == MAV_CMD_DO_SET_MODE:
             if not math.isfinite(p[0]) or not int(p[0]) & MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
                 return MAV_RESULT_UNSUPPORTED, "only PX4 custom modes are supported"
@@ -388,105 +286,58 @@ class AutopilotCore:
 
     def set_mode(self, now: float, name: str) -> tuple[int, str]:
         if name == "OFFBOARD":
-            if not self._phys.armed:
-                return MAV_RESULT_TEMPORARILY_REJECTED, "offboard refused: not armed"
-            if not self.stream_ok(now):
-                return (
-                    MAV_RESULT_TEMPORARILY_REJECTED,
-                    "offboard refused: no position setpoint stream "
-                    f"(> {OFFBOARD_MIN_RATE_HZ:g} Hz for {OFFBOARD_STREAM_S:g} s)",
-                )
-            return self._do(self._phys.start_offboard)
+            return self._do(lambda: self.px4.start_offboard(0, now))
         if name == "LAND":
-            return self._land()
+            return self._do(lambda: self.px4.land(0, now))
         if name == "TAKEOFF":
-            return self._takeoff(self.params["MIS_TAKEOFF_ALT"])
+            return self._takeoff(now, self.params["MIS_TAKEOFF_ALT"])
         # A hold-like mode (HOLD, or a pilot's POSCTL/ALTCTL/MANUAL).
-        result = self._do(self._phys.hold)
-        if result[0] == MAV_RESULT_ACCEPTED:
-            self._selected = name
-            # Chosen, not a failsafe: ``step`` must not read it as an offboard loss.
-            self._prev_phys_mode = self._phys.mode
-        return result
+        return self._do(lambda: self.px4.hold(0, now, name))
 
     def _arm_disarm(self, now: float, arm: bool, force: bool) -> tuple[int, str]:
         if arm:
-            if self._phys.armed:
+            if self.armed:
                 return MAV_RESULT_ACCEPTED, "already armed"
-            result = self._do(self._phys.arm)
-            if result[0] == MAV_RESULT_ACCEPTED:
-                self._armed_s = now
-                self._took_off = False
-            return result
-        if not self._phys.armed:
+            return self._do(lambda: self.px4.arm(0, now))
+        if not self.armed:
             return MAV_RESULT_ACCEPTED, "already disarmed"
-        if force and self._phys.mode != "GROUND":
+        if force and int(self.model.mode[0]) != Mode.GROUND:
             return MAV_RESULT_DENIED, "kill in flight is not simulated"
-        return self._do(self._phys.disarm)
+        return self._do(lambda: self.px4.disarm(0, now))
 
-    def _takeoff(self, altitude_m: float) -> tuple[int, str]:
-        result = self._do(lambda: self._phys.takeoff(altitude_m))
-        if result[0] == MAV_RESULT_ACCEPTED:
-            self._took_off = True
-        return result
-
-    def _land(self) -> tuple[int, str]:
-        if self._phys.mode == "GROUND":
-            return MAV_RESULT_DENIED, "land refused: on the ground"
-        return self._do(self._phys.land)
+    def _takeoff(self, now: float, altitude_above_home_m: float) -> tuple[int, str]:
+        return self._do(
+            lambda: self.px4.takeoff(0, altitude_above_home_m - self._ground_down_m, now)
+        )
 
     @staticmethod
     def _do(action: Callable[[], None]) -> tuple[int, str]:
         try:
             action()
+        except TemporarilyRejected as exc:
+            return MAV_RESULT_TEMPORARILY_REJECTED, str(exc)
         except CommandRejected as exc:
             return MAV_RESULT_DENIED, str(exc)
         return MAV_RESULT_ACCEPTED, "ok"
 
     # -- time -------------------------------------------------------------------------
     def step(self, now: float) -> list[str]:
-        """Advance the physics to ``now``; returns events (mode changes, failsafes)."""
-        events: list[str] = []
-        if self._last_step_s is None:
+        """Advance the physics and PX4's rules to ``now``; returns the events (mode
+        changes, failsafes, auto-disarm)."""
+        last = self._last_step_s
+        if last is None:
             self._last_step_s = now
-            return events
-        dt = now - self._last_step_s
+            return []
+        dt = now - last
         if dt <= 0:
-            return events
+            return []
         self._last_step_s = now
         # Sub-steps keep the physics stable when the loop was late.
         n = max(1, math.ceil(dt / PHYSICS_DT_S - 1e-9))
-        for _ in range(n):
-            self._phys.step(dt / n)
-        if self._phys.armed:
-            self.battery_pct = max(0.0, self.battery_pct - BATTERY_DRAIN_PCT_PER_S * dt)
-        before, after = self._prev_phys_mode, self._phys.mode
-        if before != after:
-            self._prev_phys_mode = after
-            if before == "POSITION" and after == "HOLD":
-                self._selected = "HOLD"
-                events.append("offboard_lost")
-            elif before == "TAKEOFF" and after == "HOLD":
-                self._selected = "HOLD"
-                events.append("takeoff_done")
-            elif after == "GROUND" and before == "LAND":
-                self._selected = "LAND"
-                self._landed_s = now
-                events.append("landed")
-        if after == "GROUND" and self._phys.armed:
-            if self._landed_s is not None:
-                if now - self._landed_s >= self.params["COM_DISARM_LAND"]:
-                    self._phys.disarm()
-                    events.append("auto_disarm_landed")
-            elif (
-                not self._took_off
-                and self._armed_s is not None
-                and now - self._armed_s >= self.params["COM_DISARM_PRFLT"]
-            ):
-                self._phys.disarm()
-                events.append("auto_disarm_preflight")
-        if after != "GROUND":
-            self._landed_s = None
+        events: list[str] = []
+        for k in range(1, n + 1):
+            t = now if k == n else last + dt * k / n
+            events += [name for _, name in self.px4.step(t, dt / n)]
         return events
 
 

@@ -20,6 +20,7 @@ from swarm_agent.sim.models import (
     stopping_distance,
     stopping_distance_from,
 )
+from swarm_agent.sim.px4_rules import Px4Rules
 
 DT = 0.02
 A_MAX = 2.29
@@ -186,15 +187,15 @@ def test_speed_setpoint_is_capped_at_the_peak_speed() -> None:
 
 
 def test_takeoff_and_landing_take_realistic_time() -> None:
+    """Timed from the command to the mode PX4's rules end it with."""
     m = VehicleArrayModel([(0.0, 0.0, 0.0)], rng=np.random.default_rng(0))
-    with pytest.raises(CommandRejected, match="not armed"):
-        m.takeoff(0, ALT)
-    m.arm(0)
-    m.takeoff(0, ALT)
+    px4 = Px4Rules(m)
+    px4.arm(0, 0.0)
+    px4.takeoff(0, ALT, 0.0)
     t = 0.0
     while m.mode[0] == Mode.TAKEOFF:
-        m.step(DT)
         t += DT
+        px4.step(t, DT)
         assert t < 30
         assert -m.vel[0, 2] <= VehicleLimits().takeoff_speed_mps + 1e-9
     # 1 s spool-up + 10 m at 1.5 m/s + the slow final approach.
@@ -202,22 +203,19 @@ def test_takeoff_and_landing_take_realistic_time() -> None:
     assert m.mode[0] == Mode.HOLD
     assert abs(m.pos[0, 2] + ALT) < 0.2
     assert m.in_air()[0]
-    with pytest.raises(CommandRejected, match="disarm in flight"):
-        m.disarm(0)
 
-    m.land(0)
-    t = 0.0
+    px4.land(0, t)
+    t0 = t
     while m.mode[0] == Mode.LAND:
-        m.step(DT)
         t += DT
-        assert t < 30
+        px4.step(t, DT)
+        assert t - t0 < 30
         assert m.vel[0, 2] <= VehicleLimits().land_speed_mps + 1e-9
     # 10 m at 1 m/s plus the touch-down detection.
-    assert 10.0 < t < 13.0
+    assert 10.0 < t - t0 < 13.0
     assert m.mode[0] == Mode.GROUND and not m.in_air()[0]
     assert m.pos[0, 2] == 0.0
-    m.disarm(0)
-    assert not m.armed[0]
+    assert np.all(m.vel[0] == 0.0) and np.all(m.acc[0] == 0.0)
 
 
 def test_hold_brakes_to_a_stop_without_coming_back() -> None:
@@ -239,20 +237,6 @@ def test_hold_brakes_to_a_stop_without_coming_back() -> None:
     # Stopped about where a jerk-limited stop from 3 m/s ends (3.6 m), and stays.
     assert 3.0 < travelled < 5.0
     assert abs(m.vel[0, 0]) < 1e-3
-
-
-def test_offboard_needs_setpoints_and_falls_back_to_hold_when_they_stop() -> None:
-    m = hovering()
-    with pytest.raises(CommandRejected, match="no setpoint"):
-        m.start_offboard(0)
-    m.set_setpoint(0, (50.0, 0.0, -ALT), 2.0)
-    m.start_offboard(0)
-    for _ in range(int(0.9 / DT)):
-        m.step(DT)
-    assert m.mode[0] == Mode.POSITION
-    for _ in range(int(0.2 / DT)):
-        m.step(DT)
-    assert m.mode[0] == Mode.HOLD
 
 
 @pytest.mark.parametrize(

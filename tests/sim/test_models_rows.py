@@ -1,5 +1,5 @@
 """The vehicle model's two ways of stepping: row by row in floats (few vehicles) and
-all at once in arrays (many) fly the same control laws."""
+all at once in arrays (many) fly the same control laws (under the same PX4 rules)."""
 
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ from swarm_agent.sim.models import (
     VehicleArrayModel,
     VehicleLimits,
 )
+from swarm_agent.sim.px4_rules import Px4Rules
 
 DT = 0.02
 
@@ -31,25 +32,27 @@ def fly(monkeypatch: pytest.MonkeyPatch, rows: bool, seed: int) -> npt.NDArray[n
         for _ in range(n)
     ]
     m = VehicleArrayModel(start, limits, rng=np.random.default_rng(seed))
+    px4 = Px4Rules(m)
     offset = rng.normal(size=(n, 3)) * 0.5
     flying = range(n - 1)  # the last one stays on the ground
     for i in flying:
-        m.arm(i)
-        m.takeoff(i, 10.0)
+        px4.arm(i, 0.0)
+        px4.takeoff(i, 10.0, 0.0)
     trace = []
     for k in range(3000):
+        t = k * DT
         if k == 500 or (500 < k < 1800 and k % 200 == 0):
             for i in flying:
                 sp = (float(rng.uniform(-30, 30)), float(rng.uniform(-30, 30)), -10.0)
-                m.set_setpoint(i, sp, float(rng.uniform(0.5, 3.5)))
+                px4.setpoint(i, t, sp, float(rng.uniform(0.5, 3.5)))
                 if k == 500:
-                    m.start_offboard(i)
+                    m.start_offboard(i)  # straight in: the stream rule is not tested here
         elif 500 < k < 1800 and k % 5 == 0:
-            m.setpoint_age[: n - 1] = 0.0  # the stream goes on, then stops at 1800
+            px4.setpoint_age[: n - 1] = 0.0  # the stream goes on, then stops at 1800
         if k == 2100:
             for i in flying:
-                m.land(i)
-        m.step(DT, offset)
+                px4.land(i, t)
+        px4.step(t + DT, DT, offset)
         trace.append(np.c_[m.pos, m.vel, m.acc, m.mode])
     return np.array(trace)
 

@@ -147,7 +147,8 @@ def test_a_minute_of_four_vehicles_runs() -> None:
             tick = 0
             async for snap in v.telemetry():
                 await v.set_position_setpoint((60.0, 10.0 * i, -10.0), 1.0)
-                if snap.flight_mode != "OFFBOARD":
+                # PX4 takes OFFBOARD once setpoints have streamed for a second.
+                if snap.flight_mode != "OFFBOARD" and tick >= 12:
                     await v.start_offboard()
                 if tick % 10 == 0:
                     await r.send(bytes(100))

@@ -35,6 +35,16 @@ def in_world(world: SimWorld, body: Callable[[SimWorld], Awaitable[T]]) -> T:
     return run_virtual(main())
 
 
+async def start_offboard(
+    vehicle: SimVehicle, goal: tuple[float, float, float], speed: float
+) -> None:
+    """Stream setpoints for 1.2 s at 10 Hz, then switch to OFFBOARD (PX4's rule)."""
+    for _ in range(12):
+        await vehicle.set_position_setpoint(goal, speed)
+        await asyncio.sleep(0.1)
+    await vehicle.start_offboard()
+
+
 async def next_matching(
     vehicle: SimVehicle, pred: Callable[[Telemetry], bool], limit_s: float
 ) -> Telemetry:
@@ -71,7 +81,9 @@ def test_vehicle_protocol_round_trip() -> None:
         await v.connect()
         await v.wait_ready(timeout_s=5.0)
         first = await anext(v.telemetry())
-        assert first.flight_mode == "READY" and not first.armed and not first.in_air
+        assert (
+            first.flight_mode == "HOLD" and not first.armed and not first.in_air
+        )  # PX4 boots in HOLD
         assert first.link_ok and first.battery_pct == 100.0
         assert math.hypot(first.position_ned[0] - 3.0, first.position_ned[1] - 4.0) < 5.0
         await v.arm()
@@ -83,8 +95,7 @@ def test_vehicle_protocol_round_trip() -> None:
         assert world.vehicles.pos[0, 2] == pytest.approx(-10.0, abs=0.2 + 3 * 0.5)
 
         goal = (23.0, 4.0, -10.0)
-        await v.set_position_setpoint(goal, 2.0)
-        await v.start_offboard()
+        await start_offboard(v, goal, 2.0)
         assert v.snapshot().flight_mode == "OFFBOARD"
         t0 = loop.time()
         telemetry = v.telemetry()
@@ -102,10 +113,11 @@ def test_vehicle_protocol_round_trip() -> None:
         await v.land()
         log.append(("land", loop.time() - t0))
         snap = v.snapshot()
-        assert snap.flight_mode == "READY" and not snap.in_air and snap.armed
+        assert snap.flight_mode == "LAND" and not snap.in_air and snap.armed
         assert snap.battery_pct < 100.0
-        await v.disarm()
+        await asyncio.sleep(2.1)  # PX4 disarms COM_DISARM_LAND (2 s) after landing
         assert not v.snapshot().armed
+        await v.disarm()  # harmless
         await v.close()
         await v.close()  # idempotent
         with pytest.raises(VehicleError, match="closed"):
@@ -159,11 +171,13 @@ def test_commands_refused_like_px4() -> None:
         await v.arm()
         with pytest.raises(VehicleError, match="altitude must be > 0"):
             await v.takeoff(-3.0)
-        with pytest.raises(VehicleError, match="no setpoint"):
+        with pytest.raises(VehicleError, match="no position setpoint stream"):
             await v.start_offboard()
         with pytest.raises(VehicleError, match="setpoint speed"):
             await v.set_position_setpoint((0.0, 0.0, -10.0), -1.0)
         await v.land()  # on the ground already: returns at once
+        await v.disarm()
+        assert not world.vehicles.armed[0]
         await v.close()
 
     in_world(world, body)
@@ -192,8 +206,7 @@ def test_kill_link_stops_telemetry_and_fails_commands() -> None:
         await v.wait_ready(5.0)
         await v.arm()
         await v.takeoff(5.0)
-        await v.set_position_setpoint((0.0, 0.0, -5.0), 1.0)
-        await v.start_offboard()
+        await start_offboard(v, (0.0, 0.0, -5.0), 1.0)
         seen: list[Telemetry] = []
 
         async def collect() -> None:
@@ -325,7 +338,7 @@ def test_ground_truth_samples_and_listeners() -> None:
     assert len(world.history) == len(heard) == 11
     assert np.allclose([s.time_s for s in world.history], np.arange(11) * 0.2)
     rows = list(world.history[-1].rows())
-    assert rows[1][1] == 2 and rows[1][2] == (0.0, 10.0, 0.0) and rows[1][4] == "READY"
+    assert rows[1][1] == 2 and rows[1][2] == (0.0, 10.0, 0.0) and rows[1][4] == "HOLD"
 
 
 def fly_small_world(seed: int) -> list[WorldSample]:
@@ -340,10 +353,12 @@ def fly_small_world(seed: int) -> list[WorldSample]:
             await v.wait_ready(5.0)
             await v.arm()
             await v.takeoff(5.0 + i)
+            tick = 0
             async for snap in v.telemetry():
                 await v.set_position_setpoint((30.0, 8.0 * i, -5.0 - i), 2.0 + 0.5 * i)
-                if snap.flight_mode != "OFFBOARD":
+                if snap.flight_mode != "OFFBOARD" and tick >= 12:
                     await v.start_offboard()
+                tick += 1
                 await r.send(f"{i}:{snap.position_ned[0]:.3f}".encode())
                 if snap.position_ned[0] > 20.0:
                     break
@@ -381,6 +396,8 @@ def test_bad_world_arguments_are_named() -> None:
         SimWorld(1, ORIGIN, packet_loss=2.0)
     with pytest.raises(ValueError, match="vehicles"):
         SimWorld(0, ORIGIN)
+    with pytest.raises(ValueError, match="COM_LOW_BAT_ACT"):
+        SimWorld(1, ORIGIN, px4_params={"COM_LOW_BAT_ACT": 3})
 
 
 # -- sim:// standalone ------------------------------------------------------------------------

@@ -16,6 +16,7 @@ import pytest
 
 from swarm_agent.cli import main
 from swarm_agent.core.geo import Origin
+from swarm_agent.sim.px4_rules import BATTERY_DRAIN_AIR_PCT_S, BATTERY_DRAIN_IDLE_PCT_S
 from swarm_agent.sitl.autopilot_sim import (
     MAV_CMD_COMPONENT_ARM_DISARM,
     MAV_CMD_DO_CHANGE_SPEED,
@@ -246,14 +247,19 @@ def test_preflight_auto_disarm() -> None:
     assert not core.armed and "auto_disarm_preflight" in clock.events
 
 
-def test_battery_drains_only_when_armed() -> None:
-    core = AutopilotCore((0.0, 0.0, 0.0))
+def test_battery_drains_only_when_armed_and_most_in_the_air() -> None:
+    core = AutopilotCore((0.0, 0.0, 0.0), FAST)
     clock = Clock(core)
     clock.run(2.0)
     assert core.battery_pct == 100.0
     core.handle_command(clock.t, MAV_CMD_COMPONENT_ARM_DISARM, [1.0])
     clock.run(2.0)
-    assert core.battery_pct == pytest.approx(99.9)
+    assert core.battery_pct == pytest.approx(100.0 - 2.0 * BATTERY_DRAIN_IDLE_PCT_S)
+    core.handle_command(clock.t, MAV_CMD_NAV_TAKEOFF, [NAN] * 7)
+    clock.until(lambda: core.mode == "HOLD")
+    before = core.battery_pct
+    clock.run(6.0)
+    assert before - core.battery_pct == pytest.approx(6.0 * BATTERY_DRAIN_AIR_PCT_S)
 
 
 def test_check_params_names_the_bad_one() -> None:
