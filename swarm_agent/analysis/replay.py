@@ -14,8 +14,9 @@ import html
 import json
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -122,45 +123,48 @@ def figure(
     max_frames: int = MAX_FRAMES,
 ) -> dict[str, Any]:
     """The plotly figure (``data``, ``layout``, ``frames``) as plain JSON."""
-    n = traj.n_uavs
     t = traj.t_s
-    ids = list(traj.uav_ids)
     mask = mission_mask(traj)
+    closest = _closest_distance(traj, mask)
+    finite = closest[np.isfinite(closest)]
+    y_max = float(max(finite.max() if finite.size else 0.0, params.avoidance_radius_m) * 1.1)
+    frames_at = frame_indices(t, max_frames)
+    motion = _Motion.of(traj, len(frames_at), y_max)
+    data = _static_traces(traj, metrics, goals, mask, closest)
+    first_moving = len(data)
+    data += _moving_traces(motion, int(frames_at[0]) if len(frames_at) else 0)
+    frames = _frames(motion, frames_at, first_moving)
+    layout = _layout(
+        _title(traj, metrics), t, y_max, _shapes(metrics, params), [f["name"] for f in frames]
+    )
+    return {"data": data, "layout": layout, "frames": frames}
+
+
+def _closest_distance(traj: Trajectory, mask: npt.NDArray[np.bool_]) -> FloatArray:
+    """The swarm's closest distance at each sample (NaN where no pair is on a mission)."""
     nearest = nearest_distances(traj, mask)
     have = np.isfinite(nearest).any(axis=1)
-    closest = np.full(len(t), np.nan)
+    closest = np.full(len(traj.t_s), np.nan)
     closest[have] = np.nanmin(nearest[have], axis=1)
-    frames_at = frame_indices(t, max_frames)
-    period = float(np.median(np.diff(t))) if len(t) > 1 else 0.1
-    trail_step = max(1, round(TRAIL_S / TRAIL_POINTS / period))
+    return closest
 
-    data: list[dict[str, Any]] = [_paths(traj)]
-    gx: list[float] = []
-    gy: list[float] = []
-    gtext: list[str] = []
-    for uid, gl in (goals or {}).items():
-        for g in gl:
-            gx.append(float(g[1]))
-            gy.append(float(g[0]))
-            gtext.append(f"goal of uav {uid}")
-    data.append(
-        {
-            "type": "scatter",
-            "mode": "markers",
-            "x": _r(gx),
-            "y": _r(gy),
-            "text": gtext,
-            "name": "goals",
-            "marker": {"symbol": "x-thin-open", "size": 9, "color": "#37474f"},
-            "hoverinfo": "text",
-        }
-    )
-    # Violations: where and when each violating pair came closest.
-    vx: list[float] = []
-    vy: list[float] = []
-    vt: list[float] = []
-    vd: list[float] = []
-    vtext: list[str] = []
+
+class _Marks(NamedTuple):
+    """The marked violations: midpoint (east, north), time, distance and hover text."""
+
+    x: list[float]
+    y: list[float]
+    t: list[float]
+    d: list[float]
+    text: list[str]
+
+
+def _violation_marks(
+    traj: Trajectory, metrics: Mapping[str, Any], mask: npt.NDArray[np.bool_]
+) -> _Marks:
+    """Where and when each (of the closest) violating pairs came closest."""
+    marks = _Marks([], [], [], [], [])
+    t = traj.t_s
     marked = sorted(
         metrics.get("violations", []) or [], key=lambda v: float(v.get("min_distance_m", 0.0))
     )[:MAX_MARKED_VIOLATIONS]
@@ -177,21 +181,35 @@ def figure(
         dd = traj.down_m[:, a] - traj.down_m[:, b]
         d = np.where(both, np.sqrt(dn * dn + de * de + dd * dd), np.inf)
         k = int(np.argmin(d))
-        vx.append(float((traj.east_m[k, a] + traj.east_m[k, b]) / 2))
-        vy.append(float((traj.north_m[k, a] + traj.north_m[k, b]) / 2))
-        vt.append(float(t[k]))
-        vd.append(float(d[k]))
-        vtext.append(
+        marks.x.append(float((traj.east_m[k, a] + traj.east_m[k, b]) / 2))
+        marks.y.append(float((traj.north_m[k, a] + traj.north_m[k, b]) / 2))
+        marks.t.append(float(t[k]))
+        marks.d.append(float(d[k]))
+        marks.text.append(
             f"{v.get('kind', 'violation')}: uav {v['uavs'][0]} – uav {v['uavs'][1]} "
             f"{d[k]:.2f} m < {float(v.get('limit_m', math.nan)):g} m at {t[k]:.1f} s"
         )
-    data.append(
+    return marks
+
+
+def _static_traces(
+    traj: Trajectory,
+    metrics: Mapping[str, Any],
+    goals: Mapping[int, Sequence[Sequence[float]]] | None,
+    mask: npt.NDArray[np.bool_],
+    closest: FloatArray,
+) -> list[dict[str, Any]]:
+    """The traces no frame changes: paths, goals, violations, legend, distance curve."""
+    marks = _violation_marks(traj, metrics, mask)
+    return [
+        _paths(traj),
+        _goal_trace(goals),
         {
             "type": "scatter",
             "mode": "markers",
-            "x": _r(vx),
-            "y": _r(vy),
-            "text": vtext,
+            "x": _r(marks.x),
+            "y": _r(marks.y),
+            "text": marks.text,
             "name": f"violations ({len(metrics.get('violations', []) or [])})",
             "marker": {
                 "symbol": "circle-open",
@@ -200,25 +218,55 @@ def figure(
                 "line": {"width": 3},
             },
             "hoverinfo": "text",
-        }
-    )
-    # Legend entries for the state colours (the markers themselves take many colours).
+        },
+        *_state_legend(traj),
+        *_distance_traces(traj.t_s, closest, marks),
+    ]
+
+
+def _goal_trace(goals: Mapping[int, Sequence[Sequence[float]]] | None) -> dict[str, Any]:
+    """Every UAV's goals as crosses on the map."""
+    gx: list[float] = []
+    gy: list[float] = []
+    gtext: list[str] = []
+    for uid, gl in (goals or {}).items():
+        for g in gl:
+            gx.append(float(g[1]))
+            gy.append(float(g[0]))
+            gtext.append(f"goal of uav {uid}")
+    return {
+        "type": "scatter",
+        "mode": "markers",
+        "x": _r(gx),
+        "y": _r(gy),
+        "text": gtext,
+        "name": "goals",
+        "marker": {"symbol": "x-thin-open", "size": 9, "color": "#37474f"},
+        "hoverinfo": "text",
+    }
+
+
+def _state_legend(traj: Trajectory) -> list[dict[str, Any]]:
+    """Legend entries for the state colours the run shows (the markers take many colours)."""
     present = {traj.state_names[int(c)] for c in np.unique(traj.state_codes)}
-    for name, colour in STATE_COLOURS.items():
-        if name and name in present:
-            data.append(
-                {
-                    "type": "scatter",
-                    "mode": "markers",
-                    "x": [None],
-                    "y": [None],
-                    "name": name,
-                    "marker": {"color": colour, "size": 10},
-                    "legendgroup": "states",
-                }
-            )
-    # Distance panel.
-    data.append(
+    return [
+        {
+            "type": "scatter",
+            "mode": "markers",
+            "x": [None],
+            "y": [None],
+            "name": name,
+            "marker": {"color": colour, "size": 10},
+            "legendgroup": "states",
+        }
+        for name, colour in STATE_COLOURS.items()
+        if name and name in present
+    ]
+
+
+def _distance_traces(t: FloatArray, closest: FloatArray, marks: _Marks) -> list[dict[str, Any]]:
+    """The distance panel: the closest distance over time and the violations on it."""
+    return [
         {
             "type": "scatter",
             "mode": "lines",
@@ -229,74 +277,103 @@ def figure(
             "xaxis": "x2",
             "yaxis": "y2",
             "hovertemplate": "%{x:.1f} s: %{y:.2f} m<extra>closest</extra>",
-        }
-    )
-    data.append(
+        },
         {
             "type": "scatter",
             "mode": "markers",
-            "x": _r(vt),
-            "y": _r(vd),
-            "text": vtext,
+            "x": _r(marks.t),
+            "y": _r(marks.d),
+            "text": marks.text,
             "name": "violations",
             "showlegend": False,
             "marker": {"symbol": "x", "size": 10, "color": "#d50000"},
             "xaxis": "x2",
             "yaxis": "y2",
             "hoverinfo": "text",
-        }
-    )
-    finite = closest[np.isfinite(closest)]
-    y_max = float(max(finite.max() if finite.size else 0.0, params.avoidance_radius_m) * 1.1)
+        },
+    ]
 
-    # Marker colours are state numbers on a stepped colour scale: one digit per UAV
-    # and frame, where colour strings would dominate the file.
-    order = list(STATE_COLOURS)
-    lut = np.array([order.index(str(x)) if str(x) in order else 0 for x in traj.state_names])
-    codes = lut[traj.state_codes] if n else np.zeros((len(t), 0), dtype=int)
-    m = len(order)
-    scale = []
-    for j, name in enumerate(order):
-        scale += [[j / m, STATE_COLOURS[name]], [(j + 1) / m, STATE_COLOURS[name]]]
 
-    def uav_trace(k: int) -> dict[str, Any]:
+@dataclass(frozen=True)
+class _Motion:
+    """What each frame moves: the UAV markers, their trails and the time cursor."""
+
+    traj: Trajectory
+    codes: npt.NDArray[np.int_]
+    """State numbers (indices into ``STATE_COLOURS``), shape (T, N)."""
+    trail_step: int
+    trail_points: int
+    cursor_top: float
+
+    @classmethod
+    def of(cls, traj: Trajectory, n_frames: int, cursor_top: float) -> _Motion:
+        """The motion of ``traj`` over ``n_frames`` frames, trails sized to the budget."""
+        t = traj.t_s
+        n = traj.n_uavs
+        period = float(np.median(np.diff(t))) if len(t) > 1 else 0.1
+        trail_step = max(1, round(TRAIL_S / TRAIL_POINTS / period))
+        # Trails cost points × UAVs × frames: shorten them for big swarms.
+        trail_points = max(2, min(TRAIL_POINTS, TRAIL_BUDGET // max(1, n * n_frames)))
+        # Marker colours are state numbers on a stepped colour scale: one digit per UAV
+        # and frame, where colour strings would dominate the file.
+        order = list(STATE_COLOURS)
+        lut = np.array([order.index(str(x)) if str(x) in order else 0 for x in traj.state_names])
+        codes = lut[traj.state_codes] if n else np.zeros((len(t), 0), dtype=int)
+        return cls(traj, codes, trail_step, trail_points, cursor_top)
+
+    def uavs(self, k: int) -> dict[str, Any]:
+        """The UAV markers at sample ``k``."""
         return {
-            "x": _r(traj.east_m[k]),
-            "y": _r(traj.north_m[k]),
-            "marker": {"color": codes[k].tolist()},
+            "x": _r(self.traj.east_m[k]),
+            "y": _r(self.traj.north_m[k]),
+            "marker": {"color": self.codes[k].tolist()},
         }
 
-    # Trails cost points × UAVs × frames: shorten them for big swarms.
-    trail_points = max(2, min(TRAIL_POINTS, TRAIL_BUDGET // max(1, n * len(frames_at))))
-
-    def trail_trace(k: int) -> dict[str, Any]:
-        lo = max(0, k - trail_step * trail_points)
-        sl = slice(lo, k + 1, trail_step)
+    def trail(self, k: int) -> dict[str, Any]:
+        """The trails (NaN-separated per UAV) ending at sample ``k``."""
+        lo = max(0, k - self.trail_step * self.trail_points)
+        sl = slice(lo, k + 1, self.trail_step)
         xs: list[Any] = []
         ys: list[Any] = []
         if k > lo:
-            ex, ny = traj.east_m[sl], traj.north_m[sl]
-            for j in range(n):
+            ex, ny = self.traj.east_m[sl], self.traj.north_m[sl]
+            for j in range(self.traj.n_uavs):
                 xs += [*_r(ex[:, j]), None]
                 ys += [*_r(ny[:, j]), None]
         return {"x": xs, "y": ys}
 
-    k0 = int(frames_at[0]) if len(frames_at) else 0
-    labels = n <= LABEL_UAVS
-    i_trail = len(data)
-    data.append(
-        {
-            "type": "scatter",
-            "mode": "lines",
-            "name": "trails",
-            "showlegend": False,
-            "line": {"color": "rgba(38,50,56,0.5)", "width": 2},
-            "hoverinfo": "skip",
-            **(trail_trace(k0) if len(t) else {"x": [], "y": []}),
-        }
+    def cursor(self, k: int) -> dict[str, Any]:
+        """The distance panel's time cursor at sample ``k``."""
+        tk = float(self.traj.t_s[k])
+        return {"x": [tk, tk], "y": [0, self.cursor_top]}
+
+
+def _colour_scale() -> list[list[Any]]:
+    """A stepped plotly colour scale: state number ``j`` → ``STATE_COLOURS``' j-th colour."""
+    m = len(STATE_COLOURS)
+    scale: list[list[Any]] = []
+    for j, colour in enumerate(STATE_COLOURS.values()):
+        scale += [[j / m, colour], [(j + 1) / m, colour]]
+    return scale
+
+
+def _moving_traces(motion: _Motion, k0: int) -> list[dict[str, Any]]:
+    """The trails, UAV markers and time cursor as they stand at sample ``k0``."""
+    traj = motion.traj
+    any_samples = len(traj.t_s) > 0
+    labels = traj.n_uavs <= LABEL_UAVS
+    trails = {
+        "type": "scatter",
+        "mode": "lines",
+        "name": "trails",
+        "showlegend": False,
+        "line": {"color": "rgba(38,50,56,0.5)", "width": 2},
+        "hoverinfo": "skip",
+        **(motion.trail(k0) if any_samples else {"x": [], "y": []}),
+    }
+    first: dict[str, Any] = (
+        motion.uavs(k0) if any_samples else {"x": [], "y": [], "marker": {"color": []}}
     )
-    i_uavs = len(data)
-    first: dict[str, Any] = uav_trace(k0) if len(t) else {"x": [], "y": [], "marker": {"color": []}}
     uavs: dict[str, Any] = {
         "type": "scatter",
         "mode": "markers+text" if labels else "markers",
@@ -304,13 +381,13 @@ def figure(
         "uid": "uavs",
         "x": first["x"],
         "y": first["y"],
-        "customdata": [str(u) for u in ids],
+        "customdata": [str(u) for u in traj.uav_ids],
         "marker": {
             "size": 11 if labels else 7,
             "color": first["marker"]["color"],
-            "colorscale": scale,
+            "colorscale": _colour_scale(),
             "cmin": 0,
-            "cmax": m,
+            "cmax": len(STATE_COLOURS),
             "showscale": False,
         },
         "hovertemplate": "uav %{customdata}<br>%{y:.1f} N, %{x:.1f} E<extra></extra>",
@@ -319,87 +396,79 @@ def figure(
     if labels:
         uavs["texttemplate"] = "%{customdata}"
         uavs["textposition"] = "top right"
-    data.append(uavs)
-    i_cursor = len(data)
-    t0 = float(t[k0]) if len(t) else 0.0
-    data.append(
+    cursor = {
+        "type": "scatter",
+        "mode": "lines",
+        **(motion.cursor(k0) if any_samples else {"x": [0.0, 0.0], "y": [0, motion.cursor_top]}),
+        "name": "now",
+        "showlegend": False,
+        "line": {"color": "#ff6f00", "width": 2},
+        "xaxis": "x2",
+        "yaxis": "y2",
+        "hoverinfo": "skip",
+    }
+    return [trails, uavs, cursor]
+
+
+def _frames(
+    motion: _Motion, frames_at: npt.NDArray[np.intp], first_moving: int
+) -> list[dict[str, Any]]:
+    """One animation frame per sample of ``frames_at``, named by its time, updating the
+    three moving traces (at ``first_moving`` and on in ``data``)."""
+    t = motion.traj.t_s
+    return [
         {
-            "type": "scatter",
-            "mode": "lines",
-            "x": [t0, t0],
-            "y": [0, y_max],
-            "name": "now",
-            "showlegend": False,
-            "line": {"color": "#ff6f00", "width": 2},
-            "xaxis": "x2",
-            "yaxis": "y2",
-            "hoverinfo": "skip",
+            "name": f"{t[k]:.1f}",
+            "traces": [first_moving, first_moving + 1, first_moving + 2],
+            "data": [motion.trail(k), motion.uavs(k), motion.cursor(k)],
         }
-    )
-    frames = []
-    steps = []
-    for k in frames_at:
-        k = int(k)
-        name = f"{t[k]:.1f}"
-        frames.append(
-            {
-                "name": name,
-                "traces": [i_trail, i_uavs, i_cursor],
-                "data": [
-                    trail_trace(k),
-                    uav_trace(k),
-                    {"x": [float(t[k]), float(t[k])], "y": [0, y_max]},
-                ],
-            }
-        )
-        steps.append(
-            {
-                "label": name,
-                "method": "animate",
-                "args": [
-                    [name],
-                    {
-                        "mode": "immediate",
-                        "frame": {"duration": 0, "redraw": False},
-                        "transition": {"duration": 0},
-                    },
-                ],
-            }
-        )
-    shapes = [
+        for k in (int(i) for i in frames_at)
+    ]
+
+
+def _shapes(metrics: Mapping[str, Any], params: BehaviourParams) -> list[dict[str, Any]]:
+    """The distance panel's limit lines: safety distance, and the flock distance if any."""
+    lines = [(params.safety_distance_m, "#d50000", "solid")]
+    if metrics.get("flocks"):
+        lines.append((params.min_flock_distance_m, "#8e24aa", "dashdot"))
+    return [
         {
             "type": "line",
             "xref": "x2 domain",
             "yref": "y2",
             "x0": 0,
             "x1": 1,
-            "y0": params.safety_distance_m,
-            "y1": params.safety_distance_m,
-            "line": {"color": "#d50000", "width": 1, "dash": "solid"},
+            "y0": y,
+            "y1": y,
+            "line": {"color": colour, "width": 1, "dash": dash},
         }
+        for y, colour, dash in lines
     ]
-    if metrics.get("flocks"):
-        shapes.append(
-            {
-                "type": "line",
-                "xref": "x2 domain",
-                "yref": "y2",
-                "x0": 0,
-                "x1": 1,
-                "y0": params.min_flock_distance_m,
-                "y1": params.min_flock_distance_m,
-                "line": {"color": "#8e24aa", "width": 1, "dash": "dashdot"},
-            }
-        )
+
+
+def _title(traj: Trajectory, metrics: Mapping[str, Any]) -> str:
+    """The figure's title: scenario, seed, swarm size, duration and safety outcome."""
+    t = traj.t_s
     title = f"{metrics.get('scenario', '')}"
     if metrics.get("seed") is not None:
         title += f" (seed {metrics['seed']})"
     title += (
-        f" — {n} UAVs, {float(t[-1]) if len(t) else 0:.0f} s; min distance "
+        f" — {traj.n_uavs} UAVs, {float(t[-1]) if len(t) else 0:.0f} s; min distance "
         f"{_fmt(metrics.get('min_distance_m'))} m; safety violations "
         f"{metrics.get('safety_violations', 0)}"
     )
-    layout = {
+    return title
+
+
+def _layout(
+    title: str,
+    t: FloatArray,
+    y_max: float,
+    shapes: list[dict[str, Any]],
+    frame_names: list[str],
+) -> dict[str, Any]:
+    """The map above the distance panel, with the play controls between them."""
+    return {
         "title": {"text": html.escape(title), "font": {"size": 14}},
         "height": 860,
         "margin": {"l": 60, "r": 150, "t": 50, "b": 40},
@@ -426,6 +495,24 @@ def figure(
         "shapes": shapes,
         "legend": {"x": 1.02, "y": 1.0, "xanchor": "left"},
         "hovermode": "closest",
+        **_controls(frame_names),
+    }
+
+
+def _at_once() -> dict[str, Any]:
+    """Animation options that jump to a frame at once (the slider, pause)."""
+    return {"frame": {"duration": 0, "redraw": False}, "transition": {"duration": 0}}
+
+
+def _controls(frame_names: list[str]) -> dict[str, Any]:
+    """The layout's play/pause buttons and time slider (one step per frame)."""
+    play = {
+        "frame": {"duration": FRAME_MS, "redraw": False},
+        "transition": {"duration": 0},
+        "fromcurrent": True,
+        "mode": "immediate",
+    }
+    return {
         "updatemenus": [
             {
                 "type": "buttons",
@@ -436,30 +523,11 @@ def figure(
                 "yanchor": "top",
                 "pad": {"t": 0, "r": 10},
                 "buttons": [
-                    {
-                        "label": "▶ play",
-                        "method": "animate",
-                        "args": [
-                            None,
-                            {
-                                "frame": {"duration": FRAME_MS, "redraw": False},
-                                "transition": {"duration": 0},
-                                "fromcurrent": True,
-                                "mode": "immediate",
-                            },
-                        ],
-                    },
+                    {"label": "▶ play", "method": "animate", "args": [None, play]},
                     {
                         "label": "❚❚ pause",
                         "method": "animate",
-                        "args": [
-                            [None],
-                            {
-                                "frame": {"duration": 0, "redraw": False},
-                                "transition": {"duration": 0},
-                                "mode": "immediate",
-                            },
-                        ],
+                        "args": [[None], {**_at_once(), "mode": "immediate"}],
                     },
                 ],
             }
@@ -474,11 +542,17 @@ def figure(
                 "pad": {"t": 0},
                 "currentvalue": {"prefix": "t = ", "suffix": " s"},
                 "transition": {"duration": 0},
-                "steps": steps,
+                "steps": [
+                    {
+                        "label": name,
+                        "method": "animate",
+                        "args": [[name], {"mode": "immediate", **_at_once()}],
+                    }
+                    for name in frame_names
+                ],
             }
         ],
     }
-    return {"data": data, "layout": layout, "frames": frames}
 
 
 def _fmt(x: Any) -> str:
