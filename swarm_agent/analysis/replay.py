@@ -1,12 +1,7 @@
 """``replay.html``: one self-contained page (plotly.js embedded, so it opens offline)
-animating a run — every UAV coloured by its mission state, with a short trail, on the
-map of the whole paths and goals; below it the swarm's closest distance over time with
-a cursor at the same instant; the violations marked on both. A time slider and play.
+animating a run, with the swarm's closest distance over time below it.
 
-Frames are downsampled to at most ``MAX_FRAMES`` (the trajectory's own 10 Hz for short
-runs), so a 100-UAV, 10-minute run stays a few megabytes. The figure is written as
-plotly JSON directly (no plotly Python figure objects: validating them is slow).
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

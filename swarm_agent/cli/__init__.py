@@ -1,9 +1,6 @@
 """The ``swarm-agent`` command: one module per verb.
 
-Each verb module defines ``register(subparsers)`` (adds its parser, sets
-``func=run``) and ``run(args) -> int``. Exit codes: 0 success, 1 the job ran and
-failed, 2 bad input (arguments, files) — in which case nothing was started.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

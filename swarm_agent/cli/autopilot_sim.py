@@ -1,10 +1,7 @@
 """``swarm-agent autopilot-sim``: one simulated UAV presented as a MAVLink autopilot.
 
-Example: ``swarm-agent autopilot-sim --connect udpout://127.0.0.1:14540 --sysid 1
---origin 47.397742,8.545594,488 --start 0,0 --truth-log truth1.jsonl`` and then point
-an agent (or QGroundControl) at ``udpin://0.0.0.0:14540``. Runs until SIGINT/SIGTERM.
-See :mod:`swarm_agent.sitl.autopilot_sim` for what it emulates.
-"""
+Runs until SIGINT/SIGTERM; with ``--connect udpout://127.0.0.1:14540`` an agent (or
+QGroundControl) connects at ``udpin://0.0.0.0:14540``. More in docs/modules.md."""
 
 from __future__ import annotations
 

@@ -1,9 +1,6 @@
 """``swarm-agent distances``: the reaction and flock distance calculator (SPEC §4).
 
-Prints how the reaction distance for a max speed is made up (braking at the relative
-speed, distance until the next message, GPS 2σ), the evaluation preset and the flock
-distances. Imports only :mod:`swarm_agent.core.distances` and the CLI registry.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

@@ -1,9 +1,5 @@
-"""``swarm-agent fleet check|deploy|start|status|stop|collect FLEET.toml``.
-
-Runs one operation on every host of a fleet file (or those named by ``--hosts``)
-concurrently over ssh and prints a summary table. Exit code 0 when every host
-succeeded, 1 when any failed, 2 for a bad fleet file or arguments (nothing connects).
-"""
+"""``swarm-agent fleet check|deploy|start|status|stop|collect FLEET.toml``: one operation
+on every host of a fleet file, concurrently over ssh. More in docs/modules.md."""
 
 from __future__ import annotations
 

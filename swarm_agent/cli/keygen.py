@@ -1,11 +1,8 @@
 """``swarm-agent keygen OUT [--key-id N] [--add] [--force]``: create a fleet key file
 (mode 0600) with a fresh random key, or add a key to one for rotation.
 
-Rotation: ``--add`` appends a new key and makes it the send key; distribute the file
-to every UAV and the base station — all keys in the file are accepted, so agents with
-the old and the new file keep hearing each other during the change-over. Retire the
-old key later by editing it out of the file.
-"""
+Rotation: ``--add`` a key, give the file to every UAV and the base station (every key in
+it is accepted), and edit the old key out later. More in docs/modules.md."""
 
 from __future__ import annotations
 

@@ -1,11 +1,5 @@
 """``swarm-agent report DIR``: rebuild a sweep's summary and figures from DIR/runs.csv,
-or a flight's trajectory.csv, metrics.json and figures from the agents' logs in DIR.
-
-The folder's kind decides: ``runs.csv`` → sweep report; ``*.jsonl`` agent logs (a
-``fleet collect`` folder, ``sim --logs``'s ``logs/``, ``run``'s log dir) → flight report;
-a ``base watch --log`` file (or a folder holding one and no agent logs) → flight report
-from what the ground heard. Flight reports also write the animated ``replay.html``.
-"""
+or a flight's trajectory, metrics and figures from the logs in DIR. More in docs/modules.md."""
 
 from __future__ import annotations
 

@@ -1,11 +1,8 @@
 """``swarm-agent sitl SCENARIO.toml --out DIR [--autopilot sim|px4|ardupilot]``:
-fly a scenario in real time, every UAV an agent process on its own autopilot process
-(``swarm-agent autopilot-sim``, PX4 SIH with ``--autopilot px4``, ArduCopter SITL with
-``--autopilot ardupilot``), over MAVLink and
-the UDP broadcast radio on loopback (see :mod:`swarm_agent.sitl.harness`). Writes the
-outputs of ``swarm-agent sim`` plus setpoint-stream and CPU figures. Exit 0 when the
-run completed (whatever the metrics say), 1 when it could not be carried out, 2 on bad
-input (scenario, options, no PX4 or ArduPilot build for the autopilot asked for)."""
+fly a scenario in real time, every UAV an agent process on its own autopilot process.
+
+Exit 0 when the run completed (whatever the metrics say), 1 when it could not be
+carried out, 2 on bad input. More in docs/modules.md."""
 
 from __future__ import annotations
 

@@ -1,10 +1,5 @@
 """``swarm-agent sweep GRID.toml``: fly a grid of scenarios × seeds in a process pool
-(or on a Dask cluster with ``--cluster``).
-
-Writes ``OUT/runs.csv`` (one row per run, resumable), ``OUT/summary.csv``,
-``OUT/summary.json`` and the summary figures; see docs/modules.md for the
-grid file format. Exit 0 when every run completed, 1 when some run raised.
-"""
+(or on a Dask cluster with ``--cluster``). More in docs/modules.md."""
 
 from __future__ import annotations
 

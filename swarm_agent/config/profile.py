@@ -1,14 +1,6 @@
 """Mission profiles: one TOML file per UAV, validated on load (see profiles/README.md).
 
-A profile says who the UAV is, how to reach its flight controller and radio, where
-the fleet key is, the mission (origin and goals), the behaviour keys of SPEC §10,
-the safety limits and logging. ``load_profile`` reads and validates one; any
-problem is a ``ConfigError`` naming the file, the field and what is wrong, raised
-before anything connects. Relative paths resolve against the profile's directory.
-
-The pieces it shares with the scenario loader (``BehaviourKeys``, ``GeoPoint``,
-``NedPoint``) are in ``config.fields``.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

@@ -1,10 +1,6 @@
 """A small TOML writer for the documents ``tomllib`` reads (deployed profiles).
 
-There is no TOML writer among the dependencies, and a profile holds only tables,
-strings, numbers, booleans and lists (of scalars, lists or inline tables). ``dump_toml``
-writes exactly that subset and checks its own output: it parses the text back and
-refuses to return anything that does not read as the same document.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

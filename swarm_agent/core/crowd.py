@@ -1,18 +1,7 @@
 """Speed adaptation and the last-resort braking rule (beyond the seed, SPEC §5.9).
+Pure: no clock, no I/O.
 
-The seed's avoidance only turns. In traffic that is not enough, so after the SPEC §3/§5
-direction is chosen this guard bounds how far and how fast the UAV may fly along it:
-for every other UAV near enough to matter, the free gap (distance minus the safety
-distance, 3σ of the GPS error of that distance, and how far the neighbour may have
-strayed from its dead-reckoned track since its last message) is shared between the two
-UAVs, and the
-UAV flies no faster than lets it stop inside its share (its braking distance under the
-SPEC §8 limits plus what it covers during the control latency). When the direction the
-seed's rules chose is blocked this way, the UAV first turns further right — the sense
-of the roundabout, so that every UAV yields the same way and a crowd keeps circulating
-instead of freezing — and only then slows, down to a stop where it waits for the way
-to clear. Pure: no clock, no I/O.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

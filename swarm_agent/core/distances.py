@@ -1,9 +1,6 @@
 """Safety distances derived from the vehicle's limits (SPEC §4, dissertation §4.1.3, §4.2.5).
 
-Braking distance under a jerk limit, the reaction distance (4.12), the evaluation
-presets, the flock distances (4.39) and the planner's flight step (SPEC §3.9).
-Pure functions; imports only the standard library and :mod:`swarm_agent.core.params`.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

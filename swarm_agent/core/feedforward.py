@@ -1,21 +1,7 @@
 """The velocity feed-forward sent with a position setpoint, from the planned step. Pure;
 imports ``core.distances`` and the standard library only.
 
-PX4 flies an offboard position setpoint with a P loop: it commands ``K·(wp − p)`` plus
-the setpoint's velocity feed-forward, capped at ``MPC_XY_VEL_MAX``. With the waypoint one
-flight step ``s`` ahead (SPEC §3.9) and no feed-forward that is ``K·s`` ≈ 0.95 × 2.06 m =
-1.96 m/s just after the planner tick, shrinking as the UAV closes in on a waypoint held
-for a planner period — below ``max_speed``. So the feed-forward makes up the difference
-between the velocity the plan wants and what PX4's P loop gives for the step:
-
-    v_plan = min(speed, v_stop(s))      (v_stop: braking(v) + v·T ≤ s, SPEC §3.9/§4)
-    v_ff   = max(0, v_plan − K·(s − v_plan·T))   along the step
-
-At the full flight step ``v_plan`` is the speed; when the step is shortened (a
-blocking neighbour, the goal) ``v_plan`` is the speed from which the UAV still stops
-within it, so the UAV brakes to the waypoint as before: the waypoint keeps its §3.9
-meaning (where the UAV must be able to stop).
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

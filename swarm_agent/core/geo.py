@@ -1,11 +1,7 @@
 """Geodesy: the mission origin and conversions between geodetic coordinates and the
 local NED frame (SPEC §1). Pure maths; imports pymap3d and the standard library only.
 
-Altitudes are treated as heights on the WGS-84 ellipsoid by pymap3d. We call them
-"above mean sea level" as the wire format does; over the few kilometres a mission
-spans the geoid undulation is constant to centimetres, so using the same convention
-on both ends (sender converts NED→geodetic, receiver geodetic→NED) cancels it.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

@@ -1,19 +1,7 @@
 """Self-organised landing at a shared goal (issue #19, behaviour key ``landing = "pads"``).
+Pure: no clock, no I/O.
 
-UAVs whose goals lie within :func:`area_radius_m` of each other share a *landing area*.
-Its centre is the goal of the lowest id among them, and its pads are the centre and the
-hexagonal rings around it, at :func:`pad_spacing_m` apart (:func:`pads`). Each UAV takes
-the pad of its rank among the ids that announce a goal in the area: the lowest id gets the
-centre, the next ones the first ring clockwise from north, and so on (:func:`assign`).
-Every UAV computes this from the same broadcast ids and goals, so they agree without a
-controller, and a UAV that hears of another late computes the same result once it knows
-the same ids. Ids once known stay known (:class:`AreaMemory`), since a pad taken by a UAV
-that has landed must not be handed to anybody else.
-
-Where the UAVs outnumber the pads (:data:`MAX_RINGS`), the ones beyond share a pad with a
-lower id, and the crowd guard's right-of-way rule (``core/crowd.py``) makes them land
-there one at a time. Pure: no clock, no I/O. More in docs/decisions.md (#19).
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

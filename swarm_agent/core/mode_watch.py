@@ -1,14 +1,7 @@
-"""Whether the autopilot stays in the mode the agent asked for. Pure: mode reports and
-``now`` in, an ALARM reason out. Imports the standard library only.
+"""Whether the autopilot stays in the mode the agent asked for. Pure (mode reports and
+``now`` in, an ALARM reason out); imports the standard library only.
 
-An autopilot reports its flight mode in its HEARTBEAT (PX4 and ArduPilot: 1 Hz), so
-after it acknowledged the switch to offboard the old mode may still show for up to a
-heartbeat period, and longer when a heartbeat is late or lost. ``ModeWatch`` therefore
-waits ``grace_s`` = ``periods`` × the *measured* heartbeat period (the longest of the
-recent intervals between mode reports, at least ``floor_s``) for the mode to show; once
-it has shown, any other mode is a take-over (the pilot's RC or a ground station) and
-counts at once.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

@@ -1,9 +1,6 @@
 """Two-dimensional vector helpers in the horizontal NED plane (north, east), SPEC §1.
 
-Plain tuples and pure-python maths: for the handful of vectors the planner handles
-per neighbour this is faster than numpy. Imports only the standard library and the
-``Vec2`` alias of :mod:`swarm_agent.core.neighbours`.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

@@ -1,12 +1,6 @@
 """The fleet operations over ssh (asyncssh), run concurrently on every host.
 
-Each operation connects to one host, does its job and returns a ``HostResult``;
-``run_operation`` runs one operation on many hosts at once, and a host that fails
-(unreachable, refused, a remote error, even a bug) becomes a failed result without
-stopping the others. The wall clock (``wall``) is injected: ``check`` and
-``collect`` measure the hosts' clock offsets against it (``collect`` records them in
-``OUT/fleet.json``).
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

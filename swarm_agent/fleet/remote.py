@@ -1,10 +1,7 @@
-"""The shell scripts the fleet runs on a host, and the parsing of what they print.
+"""The shell scripts the fleet runs on a host, and the parsing of what they print. Pure
+functions, no I/O.
 
-Pure functions, no I/O. Every script is POSIX ``sh`` and is sent as
-``sh -c '<script>'`` so that the host user's login shell only ever sees one quoted
-word; every value from the fleet file inside a script is quoted with ``shlex.quote``
-(the UAV id and the timeouts are integers). Scripts print ``key=value`` lines.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

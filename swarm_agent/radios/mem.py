@@ -1,11 +1,7 @@
 """In-process radio for the simulator and tests: every ``MemoryRadio`` on one
 ``MemoryMedium`` hears every other one's broadcasts.
 
-Loss is decided per delivery (per sender→receiver pair), from a fixed probability or
-a ``loss_fn(sender_id, receiver_id)`` (e.g. the simulator's distance model), using
-the medium's seeded ``random.Random`` so runs are reproducible. Latency is applied
-with ``loop.call_later``, i.e. in the event loop's (possibly virtual) time.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

@@ -1,10 +1,6 @@
 """The simulator's radio: a ``Radio`` on the in-process medium of a ``SimWorld``.
 
-Frames go to every other open radio of the world after the radio latency, each copy
-subject to the world's distance-based loss model (``swarm_agent.sim.models.
-RadioLossModel``) applied to the true positions. A radio never hears itself.
-Time comes only from the running loop.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

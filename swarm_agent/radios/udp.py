@@ -1,6 +1,4 @@
-"""UDP radios for Wi-Fi and SITL: IPv4 broadcast (``udp-broadcast://[ADDR]:PORT``)
-and multicast (``udp-multicast://GROUP:PORT?ttl=1&iface=ADDR``), on asyncio
-datagram endpoints.
+"""UDP radios for Wi-Fi and SITL: IPv4 broadcast and multicast on asyncio datagram endpoints.
 
 More in docs/modules.md."""
 

@@ -1,14 +1,6 @@
 """The agent: one UAV's coroutines on one event loop, in one ``asyncio.TaskGroup``.
 
-Named coroutines: ``mission`` (the sequencer: connect, arm, take off, offboard,
-land), ``telemetry``, ``broadcast``, ``receive``, ``expiry``, ``planner``,
-``setpoints`` and ``supervisor``. Every coroutine but the sequencer runs under a
-guard: if it raises, the mission goes to ALARM with the reason and the sequencer
-lands the UAV where it is. The decisions are ``core.agent_core.AgentCore``'s; this
-adapter runs the tasks and sleeps, calls the vehicle and the radio and writes the log.
-Time comes from the running loop only, wall-clock timestamps (logs, the wire) from the
-injected ``wall`` callable, so the simulator runs this code unchanged in virtual time.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

@@ -1,10 +1,6 @@
 """Agent logs: structlog JSON lines to a per-UAV file, readable console output.
 
-Each agent gets its own bound logger (no global structlog configuration), so many
-agents can share one process in the simulator. Every record carries the UAV id,
-the mission state and both times: ``t`` (the agent's monotonic/loop clock) and
-``ts`` (wall clock, injected).
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

@@ -1,7 +1,5 @@
-"""What an agent (or the base station) does about a hostile network: it tells its radio
-what a fleet frame looks like, so junk is dropped before any cryptography (in the
-kernel where the radio can), and it sums up the frames it refused instead of logging
-each one.
+"""What an agent (or the base station) does about a hostile network: junk is dropped
+before any cryptography, and refused frames are summed up, not logged one by one.
 
 More in docs/modules.md."""
 

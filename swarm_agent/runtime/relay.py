@@ -1,7 +1,5 @@
-"""The command relay: an agent re-broadcasts each relayable SERVICE frame it accepted
-(START, STOP, LAND, for any target), once, as the original bytes with the hop count
-plus one (``core.messages.relay_copy``), after a short random delay, so that a command
-reaches every UAV connected to the base station through neighbours.
+"""The command relay: an agent re-broadcasts each relayable SERVICE frame it accepted,
+once, so that a command reaches every UAV connected to the base station through neighbours.
 
 More in docs/modules.md."""
 

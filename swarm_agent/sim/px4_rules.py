@@ -1,6 +1,5 @@
 """PX4's behaviour rules over the vehicle model, for the in-process world and for
-``autopilot-sim`` alike: which command is taken when, failsafes, take-off and landing
-completion, auto-disarm and the battery. Pure: no clock, ``now`` is passed in.
+``autopilot-sim`` alike. Pure: no clock, ``now`` is passed in.
 
 More in docs/modules.md."""
 

@@ -1,24 +1,7 @@
 """ArduCopter SITL as the autopilot of a SITL run: find a build, describe one
-``arducopter`` process per UAV (its own working directory, home at the UAV's start,
-its own MAVLink system id), no MAVProxy.
+``arducopter`` process per UAV (no MAVProxy).
 
-Building it (once, outside this project) is in the README ("ArduPilot SITL"); then
-``swarm-agent sitl SCENARIO.toml --out DIR --autopilot ardupilot`` finds the build
-(the ArduPilot tree, with ``build/sitl/bin/arducopter``) in
-``$SWARM_AGENT_ARDUPILOT_BUILD`` or ``~/ardupilot``, or take ``--ardupilot-build DIR``.
-
-One instance per UAV, as ``Tools/autotest/sim_vehicle.py`` starts them but without
-MAVProxy: ``arducopter --model quad --home LAT,LON,ALT,0 -I K --sysid K+1 --defaults
-Tools/autotest/default_params/copter.parm,swarm.parm``. Its SERIAL0 (the agent's
-link) is a UDP client of the agent's own port and SERIAL1 a UDP client of the run's
-observer port (``udpclient:127.0.0.1:PORT``), so ports are picked per run and several
-runs fit on a machine, unlike SITL's fixed TCP 5760+10·K; the other serial ports are
-off. ``swarm.parm`` sets the stream rates of both links (Copter's defaults are 0,
-and the observer never asks) and what ``--param`` adds.
-
-The trajectory of an ArduPilot run is ArduCopter's own position estimate as it
-reports it (GLOBAL_POSITION_INT on SERIAL1); MAVSDK reports GUIDED as OFFBOARD.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

@@ -1,62 +1,7 @@
 """A simulated multicopter presented as a MAVLink autopilot, built on MAVSDK's own server
 components, so that an agent using MAVSDK flies it exactly as it would fly PX4.
 
-Two layers:
-
-- ``AutopilotCore`` — pure: MAVLink commands, modes and setpoints turned into the calls of
-  PX4's rules (:mod:`swarm_agent.sim.px4_rules`, the in-process world's too) over the
-  physics of :class:`swarm_agent.sim.models.VehicleArrayModel`. No I/O, no clock:
-  every call takes ``now``.
-- ``AutopilotSim`` — the MAVLink face: a ``Mavsdk`` with ``ComponentType.AUTOPILOT``
-  whose default server component (component id 1) carries ``TelemetryServer`` (position,
-  home, GPS, battery, landed state...), ``ParamServer`` (the PX4 parameters below) and
-  ``MavlinkDirectServer`` (receives commands and setpoints, sends COMMAND_ACKs). Runs
-  in real time on the asyncio loop, reading time only from ``loop.time()``.
-
-Why not MAVSDK's ``ActionServer`` for the commands: in MAVSDK 4.1.0 it acks
-DO_SET_MODE itself and refuses HOLD (AUTO_LOITER) whatever ``AllowableFlightModes``
-says, and it ignores NAV_LAND. So every command is taken with
-``MavlinkDirectServer.subscribe_command`` (MAVSDK then leaves the ack to us), and an
-``ActionServer`` is created only for an instant to write the armed flag and the PX4
-custom mode into the heartbeat (``set_armed_state``/``set_flight_mode_internal``) and
-destroyed again, so that its own command handlers never answer anything.
-
-PX4's behaviour (offboard entry and loss, hold, take-off and landing, auto-disarm,
-battery and its failsafe) is that of ``px4_rules``, with its parameters; all
-parameters are served by ``ParamServer`` and can be set with ``--param NAME=VALUE`` or
-over MAVLink. What is MAVLink's here:
-
-- ARM/DISARM (MAV_CMD_COMPONENT_ARM_DISARM 400); a forced disarm (kill) in flight is
-  refused (not simulated).
-- TAKEOFF (MAV_CMD_NAV_TAKEOFF 22): climbs at ``MPC_TKO_SPEED`` to ``param7`` (metres
-  AMSL, as MAVLink defines it; MAVSDK fills it for a non-PX4 autopilot, and this one
-  reports MAV_AUTOPILOT_GENERIC) or, when param7 is NaN, ``MIS_TAKEOFF_ALT`` above
-  home (what PX4 does); then HOLD.
-- LAND (MAV_CMD_NAV_LAND 21, or mode AUTO.LAND): descends at ``MPC_LAND_SPEED``.
-- DO_SET_MODE (176) with PX4 custom modes: OFFBOARD, HOLD (AUTO.LOITER), LAND,
-  TAKEOFF, and POSCTL/ALTCTL/MANUAL (a pilot taking over; flown as a hold). A refused
-  OFFBOARD is TEMPORARILY_REJECTED, other refusals DENIED.
-- Setpoints: SET_POSITION_TARGET_GLOBAL_INT (frames GLOBAL_INT = AMSL, and
-  GLOBAL_RELATIVE_ALT_INT = above home) and SET_POSITION_TARGET_LOCAL_NED (frame
-  LOCAL_NED, origin at home as PX4's EKF origin). Position only: velocity or
-  acceleration fields are ignored, and setpoints that ignore the position are
-  dropped. Speed: as PX4 in offboard, the horizontal speed is capped by the parameter
-  ``MPC_XY_VEL_MAX`` (default 12 m/s, and the vehicle model's own ceiling).
-- The heartbeat carries the mode, at MAVSDK's 1 Hz; ``--mode-report-delay S`` reports
-  a new mode S seconds late on top (the ack comes at once), to test the agent's
-  patience after offboard starts.
-- DO_CHANGE_SPEED (178) answers UNSUPPORTED (PX4 applies it to missions, not
-  offboard).
-
-Frames: the truth is NED metres from the mission origin (``--origin``); the ground is
-flat at the origin's altitude and the UAV starts on it at ``--start``, which is home.
-
-Ground truth goes to ``truth_log`` as JSON lines with ``t_s`` = ``loop.time()`` (the
-system-wide CLOCK_MONOTONIC with the default loop, so logs of several processes on one
-machine share a time base): ``{"kind": "state", ...}`` at 10 Hz (position, velocity,
-mode, armed, in_air), ``{"kind": "setpoint", ...}`` per received setpoint (for the
-setpoint rate) and ``{"kind": "event", ...}`` on mode changes.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

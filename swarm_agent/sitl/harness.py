@@ -1,42 +1,6 @@
 """Software in the loop: a scenario (SPEC §10) flown in real time by real processes.
 
-Every UAV is two processes: its autopilot — ``swarm-agent autopilot-sim`` (default),
-a PX4 SIH instance (:mod:`swarm_agent.sitl.px4`) or ArduCopter SITL
-(:mod:`swarm_agent.sitl.ardupilot`) — and its agent, ``swarm-agent run``
-with a mission profile written here, talking MAVLink (MAVSDK over UDP on loopback) to
-its own autopilot. The agents talk to each other over the UDP broadcast radio on
-loopback (``udp-broadcast://127.255.255.255:PORT``), authenticated with a fleet key
-made for the run. A base station on the same radio sends START once every agent
-hovers at its start (and LAND when the scenario's duration limit passes).
-
-Afterwards the outputs of ``swarm-agent sim`` are written from what the processes
-recorded: ``trajectory.csv`` from the autopilots' ground-truth logs (resampled to common
-10 Hz instants by linear interpolation, not across a gap of over 1 s; ``state`` is the
-agent's mission state from its JSON log, or ``FC_<mode>`` — the autopilot's flight mode
-— once the agent process has died without finishing), ``metrics.json``
-(``swarm_agent.analysis.metrics``, mission times from the agents' logs) plus SITL
-figures: ``setpoint_stats`` (the offboard setpoint stream as the autopilot received it),
-``agent_cpu_s`` and ``autopilot_cpu_s`` (per process, from ``wait4``; ``*_cpu_pct`` over
-its life), exit codes, alarms, ``autopilot_faults`` (PX4: what the autopilot said of its
-own failures — sensor loss, blind landing — per UAV) and the run's events; and the
-figures.
-
-Layout of OUT: ``sitl/`` (fleet key, one profile per UAV), ``logs/uavN.jsonl`` (agent
-logs), ``logs/*.out`` (console output of every process), ``truth/uavN.jsonl``
-(autopilot ground truth), ``px4/``, ``ardupilot/`` (working directories), then the sim's
-outputs.
-
-Ports: every run picks its MAVLink and radio ports at random in 20000–32000 and
-checks that they are free, so several runs can share a machine (PX4's ports are
-fixed: one PX4 run at a time). The simulated world of the scenario (GPS model, packet
-loss, wind) is not reproduced: the radio is lossless loopback UDP and the simulated
-autopilot reports exact positions (with the UAV's ``gps_hacc_m`` as its accuracy).
-
-Children run in their own sessions (a terminal's Ctrl-C reaches only the harness,
-which then stops them in order: agents first, so they can land, then autopilots),
-die with the harness (``PR_SET_PDEATHSIG``) and are always stopped — SIGTERM, then
-SIGKILL — when the run ends, however it ends.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

@@ -1,43 +1,7 @@
 """PX4 SITL with SIH (PX4's built-in, headless physics) as the autopilot of a SITL run:
-find a PX4 build, describe one ``bin/px4`` instance per UAV, and watch every instance's
-position over MAVLink for the trajectory.
+find a PX4 build, describe one ``bin/px4`` instance per UAV, watch their positions.
 
-Building PX4 (once, outside this project; the SIH model needs no Gazebo)::
-
-    git clone --recursive https://github.com/PX4/PX4-Autopilot ~/PX4-Autopilot
-    cd ~/PX4-Autopilot && bash Tools/setup/ubuntu.sh --no-sim-tools
-    make px4_sitl_default        # or: make px4_sitl_sih (lighter, newer PX4)
-
-Then ``swarm-agent sitl SCENARIO.toml --out DIR --autopilot px4`` finds the build in
-``$SWARM_AGENT_PX4_BUILD`` or ``~/PX4-Autopilot/build/px4_sitl_default`` (or
-``px4_sitl_sih``), or take ``--px4-build DIR``.
-
-One instance per UAV, as PX4's own ``Tools/simulation/sitl_multiple_run.sh`` starts
-them: ``DIR/bin/px4 -i K -d DIR/etc`` in its own working directory, with
-``PX4_SIM_MODEL=sihsim_quadx`` (airframe 10040, SIH quadrotor X) and
-``PX4_SYS_AUTOSTART=10040``. Instance K is MAVLink system K+1 and sends its
-offboard/API link to UDP port 14540+K (the agent listens there) and its GCS link to
-14550 (where :class:`MavlinkObserver` listens). These ports are fixed by PX4's
-start-up scripts, so only one PX4 SITL run fits on a machine at a time.
-
-Start positions: SIH puts the vehicle at its home, ``PX4_HOME_LAT/LON/ALT``, which
-``px4-rc.simulator`` copies into ``SIH_LOC_LAT0/LON0/H0``. So every instance gets the
-geodetic position of its UAV's start as its home (no initial offboard move is
-needed). ``SIH_LOC_LAT0/LON0`` are INT32 in 1e-7 degrees up to PX4 v1.16 (a value in
-degrees would be truncated to whole degrees); :func:`sih_home_env` reads the type from
-the build's ``parameters.xml`` or ``parameters.json`` and writes what that build wants.
-
-Parameters go in as ``PX4_PARAM_<NAME>`` environment variables (applied at start by
-PX4 ≥ 1.15): no RC and no GCS in SITL, so the RC-loss and data-link-loss failsafes
-are turned off, and offboard loss (no setpoint for 1 s) switches to Hold, as on the
-simulated autopilot.
-Each run uses fresh working directories, so parameters saved by an earlier run never
-leak in.
-
-The trajectory of a PX4 run is PX4's own position estimate as it reports it over
-MAVLink (GLOBAL_POSITION_INT), not SIH's hidden ground truth; setpoints sent to PX4 are
-not visible on its GCS link, so a PX4 run has no autopilot-side setpoint statistics.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

@@ -1,50 +1,7 @@
 """The ``Vehicle`` for a real flight controller (PX4 or ArduCopter) — or ``swarm-agent
 autopilot-sim`` — over MAVLink, through the MAVSDK 4.x native binding (``mavsdk.asyncio``).
 
-Autopilot. ``autopilot="auto"`` (the default) takes the family from the heartbeat
-(MAVSDK's ``autopilot_type``: ArduPilot → ArduCopter, anything else → PX4); "px4" or
-"ardupilot" say it outright. What differs lives in :mod:`swarm_agent.vehicles.ardupilot`;
-for ArduCopter: GUIDED is the offboard mode (entered before arming, since ArduCopter
-takes off in GUIDED, and confirmed from the heartbeat before ``start_offboard``
-returns), the speed limit is ``WPNAV_SPEED`` in cm/s plus MAV_CMD_DO_CHANGE_SPEED, and
-the telemetry streams are requested on connect (REQUEST_DATA_STREAM). ArduCopter holds
-its last position target for ever (no offboard-loss failsafe for position targets):
-an agent that dies leaves its UAV hovering at the last setpoint (see the README).
-
-Each instance owns its own ``Mavsdk`` (its own sockets and threads), so several agents
-can run in one process or in several, each on its own connection URL.
-
-Setpoints. ``set_position_setpoint`` sends one SET_POSITION_TARGET_GLOBAL_INT (position
-only, altitude AMSL) per call, itself, through ``MavlinkDirect``; it does not use the
-Offboard plugin, because that plugin repeats the last setpoint at 20 Hz from MAVSDK's
-own thread for as long as it lives — an agent that hung would keep the UAV flying
-towards a stale waypoint instead of letting PX4's offboard-loss failsafe (COM_OF_LOSS_T)
-act. So the setpoint rate on the wire is the agent's call rate (≥ 10 Hz). Global rather
-than local NED because PX4's local frame is anchored at its EKF origin, not at the
-mission origin; latitude/longitude in 1e-7° are good to about a centimetre.
-
-Speed. In offboard position control PX4 caps the horizontal speed at the parameter
-``MPC_XY_VEL_MAX`` and nothing else (velocity feed-forward adds to, does not limit, the
-position loop's output), so the requested ``speed_mps`` is written to that parameter —
-before offboard starts, and afterwards whenever it changes by more than 5 cm/s, at most
-once a second, by a background task so the setpoint call stays cheap.
-``speed_limit=False`` turns this off. On PX4 the setpoint carries the agent's horizontal
-velocity feed-forward (``vx``, ``vy``; see ``core.feedforward``), which PX4 adds to its
-position loop's output so that the UAV holds the set speed; ``velocity_feedforward=False``
-sends position only, as every autopilot whose dialect says so does
-(``AutopilotDialect.velocity_feedforward``: ArduCopter).
-
-Link health. The link is lost when MAVSDK reports the system disconnected (no
-heartbeat for about 3 s) or when no position has arrived for ``link_timeout_s``; then
-``Telemetry.link_ok`` is False and every command raises ``VehicleError``. MAVSDK
-re-discovers the system by itself when heartbeats come back, and ``link_ok`` recovers.
-A pilot switching modes shows in ``Telemetry.flight_mode`` (PX4 names: OFFBOARD,
-HOLD, POSCTL, ...) — with up to a second of delay, since the mode travels in the 1 Hz
-HEARTBEAT; ``Telemetry.mode_report_s`` says when the last heartbeat arrived.
-``wait_ready`` waits for MAVSDK's "global position ok" and "home position ok" and for the
-home position itself; not for its "armable", which needs PX4's pre-arm bit in SYS_STATUS
-(arming itself is the pre-arm check that counts).
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

@@ -1,12 +1,7 @@
 """A flight reported from the ground: ``trajectory.csv``, ``metrics.json``, the figures
 and ``replay.html`` rebuilt from a ``base watch --log`` file, without the UAVs' logs.
 
-Each UAV's FLOCAM positions and velocities (as broadcast, GPS-based, at the comm
-period) are placed at the listener's receive time (one clock for every UAV) and go
-through the flight report's resampling and metrics (``swarm_agent.analysis.flight_report``).
-A UAV reached its goal when it was heard in ``AT_GOAL``; its mission time is the time
-heard in ``FLYING`` (to within one comm period); the goals are those it broadcast.
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 

@@ -1,15 +1,7 @@
-"""The planners a UAV can fly with, by the behaviour key ``planner`` (issue #15).
+"""The planners a UAV can fly with, by the behaviour key ``planner`` (issue #15):
+``force-torque`` (the seed's, the default), ``orca`` and ``potential-field``.
 
-Every planner is a pure function with the inputs of :func:`swarm_agent.core.planner.decide`
-— own state, goal, the neighbours' estimates, behaviour params, ``now`` — returning a
-:class:`~swarm_agent.core.planner.Decision`, so that the agent, radio, messages, GPS,
-vehicle model, logs and metrics are shared and only the decision differs:
-
-* ``force-torque`` — the seed's rules (:mod:`swarm_agent.core.planner`), the default;
-* ``orca`` — optimal reciprocal collision avoidance (:mod:`.orca`);
-* ``potential-field`` — attraction and 1/d − 1/d0 repulsion, no torque
-  (:mod:`.potential_field`).
-"""
+More in docs/modules.md."""
 
 from __future__ import annotations
 
