@@ -179,11 +179,69 @@ def _stopping_distance_from_pre(
     return np.asarray(np.where(speed > 0.0, np.maximum(d, 0.0), 0.0))
 
 
+def _late_to_brake(
+    s: float, b: float, dist: float, a_max: float, j_stop: float, inv_2j: float, two_a2: float
+) -> bool:
+    """``stopping_distance_from(s, −b, a_max, j_stop) >= dist`` in plain floats, for s > 0."""
+    if a_max < b:
+        b = a_max
+    b2 = b * b
+    if s >= (two_a2 - b2) * inv_2j:
+        pk = a_max
+    else:
+        pk = j_stop * s + 0.5 * b2
+        pk = math.sqrt(0.0 if 0.0 > pk else pk)
+    if b > pk:
+        pk = b
+    if 1e-9 > pk:
+        pk = 1e-9
+    pk2 = pk * pk
+    t1 = (pk - b) / j_stop
+    s1 = s - (pk2 - b2) * inv_2j
+    s2 = pk2 * inv_2j
+    d = t1 * (s - t1 * (0.5 * b + j_stop * t1 / 6.0)) + (s1 * s1 - s2 * s2) / (2.0 * pk)
+    d += pk2 * pk * inv_2j * inv_2j * (2.0 / 3.0)
+    return (0.0 if 0.0 > d else d) >= dist
+
+
 def _limit_norm(vec: FloatArray, limit: FloatArray) -> FloatArray:
     """Scale the rows of ``vec`` down so that none is longer than ``limit``."""
     norm = np.sqrt(np.einsum("ij,ij->i", vec, vec))
     scale = np.minimum(1.0, limit / np.maximum(norm, 1e-12))
     return vec * scale[:, None]
+
+
+def _checked_limits(
+    pos: FloatArray,
+    limits: VehicleLimits | Sequence[VehicleLimits],
+    gust_std_mps: float,
+    gust_tau_s: float,
+    drag_per_s: float,
+    observer_tau_s: float,
+) -> Sequence[VehicleLimits]:
+    """``VehicleArrayModel``'s arguments checked; its limits, one per vehicle."""
+    if pos.ndim != 2 or pos.shape[1] != 3 or pos.shape[0] == 0:
+        raise ValueError(f"positions_ned: expected an (N, 3) array, N ≥ 1, got {pos.shape}")
+    if not np.all(np.isfinite(pos)):
+        raise ValueError("positions_ned: must be finite")
+    n = pos.shape[0]
+    if isinstance(limits, VehicleLimits):
+        limits = [limits] * n
+    if len(limits) != n:
+        raise ValueError(f"limits: expected {n} VehicleLimits, got {len(limits)}")
+    for name, value in (
+        ("gust_std_mps", gust_std_mps),
+        ("drag_per_s", drag_per_s),
+    ):
+        if not math.isfinite(value) or value < 0:
+            raise ValueError(f"{name}: must be finite and >= 0, got {value}")
+    for name, value in (
+        ("gust_tau_s", gust_tau_s),
+        ("observer_tau_s", observer_tau_s),
+    ):
+        if not math.isfinite(value) or value <= 0:
+            raise ValueError(f"{name}: must be finite and > 0, got {value}")
+    return limits
 
 
 class VehicleArrayModel:
@@ -275,29 +333,19 @@ class VehicleArrayModel:
         observer_tau_s: float = 1.0,
     ) -> None:
         pos = np.array(positions_ned, dtype=np.float64)
-        if pos.ndim != 2 or pos.shape[1] != 3 or pos.shape[0] == 0:
-            raise ValueError(f"positions_ned: expected an (N, 3) array, N ≥ 1, got {pos.shape}")
-        if not np.all(np.isfinite(pos)):
-            raise ValueError("positions_ned: must be finite")
-        n = pos.shape[0]
-        if isinstance(limits, VehicleLimits):
-            limits = [limits] * n
-        if len(limits) != n:
-            raise ValueError(f"limits: expected {n} VehicleLimits, got {len(limits)}")
-        for name, value in (
-            ("gust_std_mps", gust_std_mps),
-            ("drag_per_s", drag_per_s),
-        ):
-            if not math.isfinite(value) or value < 0:
-                raise ValueError(f"{name}: must be finite and >= 0, got {value}")
-        for name, value in (
-            ("gust_tau_s", gust_tau_s),
-            ("observer_tau_s", observer_tau_s),
-        ):
-            if not math.isfinite(value) or value <= 0:
-                raise ValueError(f"{name}: must be finite and > 0, got {value}")
-        self.n = n
+        limits = _checked_limits(pos, limits, gust_std_mps, gust_tau_s, drag_per_s, observer_tau_s)
+        self.n = pos.shape[0]
         self.rng = rng
+        self._set_limits(limits)
+        self.wind = np.array(wind_ne_mps, dtype=np.float64)
+        self.gust_std = gust_std_mps
+        self.gust_tau = gust_tau_s
+        self.drag = drag_per_s
+        self.observer_tau = observer_tau_s
+        self._init_state(pos)
+
+    def _set_limits(self, limits: Sequence[VehicleLimits]) -> None:
+        """The limits per vehicle as arrays, with the braking terms and the rows' floats."""
 
         def col(name: str) -> FloatArray:
             return np.array([getattr(lim, name) for lim in limits], dtype=np.float64)
@@ -322,40 +370,20 @@ class VehicleArrayModel:
         self._two_a = 2.0 * self.a_max
         self._inv_2j_stop = 0.5 / self.j_stop
         self._two_a2 = 2.0 * self.a_max * self.a_max
-        # The limits per vehicle as plain floats, for the row-by-row step, with the
-        # precomputed braking terms.
-        self._row_consts: list[tuple[float, ...]] = list(
-            zip(
-                *(
-                    getattr(self, name).tolist()
-                    for name in (
-                        "a_max",
-                        "jerk",
-                        "j_plan",
-                        "j_stop",
-                        "peak_speed",
-                        "climb",
-                        "descent",
-                        "a_z_max",
-                        "takeoff_speed",
-                        "land_speed",
-                        "_d_r",
-                        "_v_r2",
-                        "_two_a",
-                        "_inv_2j_stop",
-                        "_two_a2",
-                    )
-                ),
-                strict=True,
-            )
+
+        # The same per vehicle as plain floats, for the row-by-row step: the horizontal
+        # controller's limits with the precomputed braking terms, and the vertical's.
+        def rows(names: str) -> list[tuple[float, ...]]:
+            return list(zip(*(getattr(self, name).tolist() for name in names.split()), strict=True))
+
+        self._row_horizontal = rows(
+            "a_max jerk j_plan j_stop peak_speed _d_r _v_r2 _two_a _inv_2j_stop _two_a2"
         )
+        self._row_vertical = rows("climb descent a_z_max takeoff_speed land_speed")
 
-        self.wind = np.array(wind_ne_mps, dtype=np.float64)
-        self.gust_std = gust_std_mps
-        self.gust_tau = gust_tau_s
-        self.drag = drag_per_s
-        self.observer_tau = observer_tau_s
-
+    def _init_state(self, pos: FloatArray) -> None:
+        """The kinematic state at rest at ``pos``, on the ground, disarmed, and the commands."""
+        n = self.n
         # The kinematic state: numpy arrays, or (``_rows``, n <= SCALAR_MAX_VEHICLES)
         # rows of plain floats with the arrays built only when read (``pos`` etc.).
         self._rows = False
@@ -611,8 +639,7 @@ class VehicleArrayModel:
         arithmetic per element as two columns, in half the operations.
         """
         mode = self.mode
-        pos, vel, acc = self.pos, self.vel, self.acc
-        dist_est = self.dist_est
+        pos, vel = self.pos, self.vel
         n_air = self.n - int(counts[_GROUND]) if not counts[_TAKEOFF] else -1
         est = pos + self.est_offset
         if counts[_POSITION] == n_air:
@@ -624,8 +651,48 @@ class VehicleArrayModel:
         else:
             target = self.hold_point
             speed_lim = np.full(self.n, 2.0)
+        new_acc = self._horizontal_arrays(dt, est, target, speed_lim, position)
 
-        # -- horizontal -------------------------------------------------------------
+        dist_acc = self._disturbance(dt, airborne)
+
+        # -- vertical ---------------------------------------------------------------
+        up_lim = (
+            np.where(takeoff, self.takeoff_speed, self.climb) if counts[_TAKEOFF] else self.climb
+        )
+        vz_des = np.minimum(
+            np.maximum(self.K_Z * (target[:, 2] - est[:, 2]), -up_lim), self.descent
+        )
+        if counts[_LAND]:
+            vz_des = np.where(mode == _LAND, self.land_speed, vz_des)
+        new_acc[:, 2] = np.minimum(
+            np.maximum(self.K_VZ * (vz_des - vel[:, 2]), -self.a_z_max), self.a_z_max
+        )
+
+        # -- integrate --------------------------------------------------------------
+        grounded = ~airborne
+        some_grounded = n_air != self.n
+        if some_grounded:
+            new_acc[grounded] = 0.0
+        new_vel = vel + new_acc * dt
+        if dist_acc is not None:
+            new_vel[:, :2] += dist_acc * dt
+        if some_grounded:
+            new_vel[grounded] = 0.0
+        self._acc = new_acc
+        self._vel = new_vel
+        self._pos = pos + new_vel * dt
+
+    def _horizontal_arrays(
+        self,
+        dt: float,
+        est: FloatArray,
+        target: FloatArray,
+        speed_lim: FloatArray,
+        position: BoolArray,
+    ) -> FloatArray:
+        """The horizontal controller of every vehicle: the new accelerations, down unset."""
+        vel, acc = self.vel, self.acc
+        dist_est = self.dist_est
         e = target[:, :2] - est[:, :2]
         dist = np.hypot(e[:, 0], e[:, 1])
         u = e * (1.0 / np.maximum(dist, 1e-9))[:, None]
@@ -677,39 +744,9 @@ class VehicleArrayModel:
         da = c * scale[:, None] - acc[:, :2]
         jdt = self.jerk * dt
         scale = np.minimum(1.0, jdt / np.maximum(np.hypot(da[:, 0], da[:, 1]), 1e-12))
-
-        # -- integrate (horizontal part) ----------------------------------------------
         new_acc = np.empty_like(acc)
         np.add(acc[:, :2], da * scale[:, None], out=new_acc[:, :2])
-
-        dist_acc = self._disturbance(dt, airborne)
-
-        # -- vertical ---------------------------------------------------------------
-        up_lim = (
-            np.where(takeoff, self.takeoff_speed, self.climb) if counts[_TAKEOFF] else self.climb
-        )
-        vz_des = np.minimum(
-            np.maximum(self.K_Z * (target[:, 2] - est[:, 2]), -up_lim), self.descent
-        )
-        if counts[_LAND]:
-            vz_des = np.where(mode == _LAND, self.land_speed, vz_des)
-        new_acc[:, 2] = np.minimum(
-            np.maximum(self.K_VZ * (vz_des - vel[:, 2]), -self.a_z_max), self.a_z_max
-        )
-
-        # -- integrate --------------------------------------------------------------
-        grounded = ~airborne
-        some_grounded = n_air != self.n
-        if some_grounded:
-            new_acc[grounded] = 0.0
-        new_vel = vel + new_acc * dt
-        if dist_acc is not None:
-            new_vel[:, :2] += dist_acc * dt
-        if some_grounded:
-            new_vel[grounded] = 0.0
-        self._acc = new_acc
-        self._vel = new_vel
-        self._pos = pos + new_vel * dt
+        return new_acc
 
     def _step_rows(self, dt: float) -> None:
         """``_step_arrays`` vehicle by vehicle in plain floats: the same control laws,
@@ -720,9 +757,24 @@ class VehicleArrayModel:
         operand as the builtins (``max(x, c)`` is ``c if c > x else x``), and
         ``np.minimum(x, 0.0)`` as ``x if not x >= 0.0 else 0.0``.
         """
-        n = self.n
         modes = self.mode.tolist()
-        consts = self._row_consts
+        flying = self._flying_rows(dt, modes)
+        if flying is None:
+            return
+        off = self.est_offset.tolist()
+        setpoints = self.cmd_setpoint.tolist() if _POSITION in modes else None
+        holds = self.hold_point.tolist()
+        new_acc = self._horizontal_rows(dt, modes, flying, off, setpoints, holds)
+        gusts = None
+        if self.gust_std > 0 or self.wind.any():
+            dist_acc = self._disturbance(dt, np.array(flying))
+            if dist_acc is not None:
+                gusts = dist_acc.tolist()
+        self._vertical_rows(dt, modes, flying, off, setpoints, holds, new_acc, gusts)
+
+    def _flying_rows(self, dt: float, modes: list[int]) -> list[bool] | None:
+        """Advance the spool-up timers; which vehicles fly this step (None: none does)."""
+        n = self.n
         if _TAKEOFF in modes:
             timers = self.mode_timer
             flying = []
@@ -735,61 +787,51 @@ class VehicleArrayModel:
                 else:
                     flying.append(m != _GROUND)
             if True not in flying:
-                return
+                return None
         elif modes.count(_GROUND) == n:
-            return
+            return None
         else:
             flying = [m != _GROUND for m in modes]
+        return flying
 
+    def _horizontal_rows(
+        self,
+        dt: float,
+        modes: list[int],
+        flying: list[bool],
+        off: list[list[float]],
+        setpoints: list[list[float]] | None,
+        holds: list[list[float]],
+    ) -> list[tuple[float, float, float]]:
+        """The horizontal controller per vehicle: the new accelerations, down still 0.0."""
         pos, vel, acc = self._p, self._v, self._a
-        off = self.est_offset.tolist()
         dist_est = self.dist_est.tolist()
-        setpoints = self.cmd_setpoint.tolist() if _POSITION in modes else None
         speeds = self.cmd_speed.tolist()
-        holds = self.hold_point.tolist()
-        k_p, k_v, k_z, k_vz = self.K_P, self.K_V, self.K_Z, self.K_VZ
+        consts = self._row_horizontal
+        k_p, k_v = self.K_P, self.K_V
         orbit_share = self.ORBIT_JERK_SHARE
         cap_in_position = self.ORBIT_CAP_IN_POSITION
         zero = (0.0, 0.0, 0.0)
         new_acc: list[tuple[float, float, float]] = []
-        for i in range(n):
+        for i in range(self.n):
             if not flying[i]:
                 new_acc.append(zero)
                 continue
-            (
-                a_max,
-                jerk,
-                j_plan,
-                j_stop,
-                peak,
-                climb,
-                descent,
-                a_z_max,
-                tko_speed,
-                land_speed,
-                d_r,
-                v_r2,
-                two_a,
-                inv_2j,
-                two_a2,
-            ) = consts[i]
+            a_max, jerk, j_plan, j_stop, peak, d_r, v_r2, two_a, inv_2j, two_a2 = consts[i]
             m = modes[i]
-            p0, p1, p2 = pos[i]
-            v0, v1, v2 = vel[i]
+            p0, p1, _ = pos[i]
+            v0, v1, _ = vel[i]
             a0, a1, _ = acc[i]
             o = off[i]
             de0, de1 = dist_est[i]
             if m == _POSITION and setpoints is not None:
-                t0, t1, t2 = setpoints[i]
+                t0, t1, _ = setpoints[i]
                 speed_lim = speeds[i]
                 if peak < speed_lim:
                     speed_lim = peak
             else:
-                t0, t1, t2 = holds[i]
+                t0, t1, _ = holds[i]
                 speed_lim = 2.0
-            est_z = p2 + o[2]
-
-            # -- horizontal (see _move_arrays) ------------------------------------------
             ex = t0 - (p0 + o[0])
             ey = t1 - (p1 + o[1])
             dist = math.hypot(ex, ey)
@@ -797,7 +839,7 @@ class VehicleArrayModel:
             ux = ex * inv
             uy = ey * inv
             s_close = v0 * ux + v1 * uy
-            # The cap of a turning reference (see _move_arrays).
+            # The cap of a turning reference (see _horizontal_arrays).
             v_t = v0 * uy - v1 * ux
             vt2 = v_t * v_t
             if vt2 > 0.0 and (cap_in_position or m != _POSITION):
@@ -815,40 +857,16 @@ class VehicleArrayModel:
                 slope = a_max / (1e-12 if 1e-12 > v_curve else v_curve)
             if k_p * dist < v_curve:
                 v_curve, slope = k_p * dist, k_p
-            ramping = False
-            if 0.0 < s_close < v_curve:
-                # stopping_distance_from(s_close, a_close, a_max, j_stop) >= dist?
-                b = -((a0 + de0) * ux + (a1 + de1) * uy)
-                if a_max < b:
-                    b = a_max
-                b2 = b * b
-                if s_close >= (two_a2 - b2) * inv_2j:
-                    pk = a_max
-                else:
-                    pk = j_stop * s_close + 0.5 * b2
-                    pk = math.sqrt(0.0 if 0.0 > pk else pk)
-                if b > pk:
-                    pk = b
-                if 1e-9 > pk:
-                    pk = 1e-9
-                pk2 = pk * pk
-                t1_ = (pk - b) / j_stop
-                s1 = s_close - (pk2 - b2) * inv_2j
-                s2 = pk2 * inv_2j
-                dd = t1_ * (s_close - t1_ * (0.5 * b + j_stop * t1_ / 6.0)) + (
-                    s1 * s1 - s2 * s2
-                ) / (2.0 * pk)
-                dd += pk2 * pk * inv_2j * inv_2j * (2.0 / 3.0)
-                ramping = (0.0 if 0.0 > dd else dd) >= dist
-            if ramping:
+            if 0.0 < s_close < v_curve and _late_to_brake(
+                s_close, -((a0 + de0) * ux + (a1 + de1) * uy), dist, a_max, j_stop, inv_2j, two_a2
+            ):
                 v_des, ff = s_close, -a_max
+            elif v_curve < speed_lim:
+                v_des = v_curve
+                ff = -slope * (0.0 if 0.0 > s_close else s_close)
             else:
-                if v_curve < speed_lim:
-                    v_des = v_curve
-                    ff = -slope * (0.0 if 0.0 > s_close else s_close)
-                else:
-                    v_des = speed_lim
-                    ff = 0.0
+                v_des = speed_lim
+                ff = 0.0
             evx = ux * v_des - v0
             evy = uy * v_des - v1
             ev = math.hypot(evx, evy)
@@ -867,40 +885,53 @@ class VehicleArrayModel:
             scale = jerk * dt / (1e-12 if 1e-12 > h else h)
             if 1.0 < scale:
                 scale = 1.0
+            new_acc.append((a0 + dax * scale, a1 + day * scale, 0.0))
+        return new_acc
 
-            # -- vertical -------------------------------------------------------------
-            if m == _LAND:
-                vz_des = land_speed
-            else:
-                up_lim = -tko_speed if m == _TAKEOFF else -climb
-                vz_des = k_z * (t2 - est_z)
-                if up_lim > vz_des:
-                    vz_des = up_lim
-                if descent < vz_des:
-                    vz_des = descent
-            az = k_vz * (vz_des - v2)
-            if -a_z_max > az:
-                az = -a_z_max
-            if a_z_max < az:
-                az = a_z_max
-            new_acc.append((a0 + dax * scale, a1 + day * scale, az))
-
-        gusts = None
-        if self.gust_std > 0 or self.wind.any():
-            dist_acc = self._disturbance(dt, np.array(flying))
-            if dist_acc is not None:
-                gusts = dist_acc.tolist()
+    def _vertical_rows(
+        self,
+        dt: float,
+        modes: list[int],
+        flying: list[bool],
+        off: list[list[float]],
+        setpoints: list[list[float]] | None,
+        holds: list[list[float]],
+        new_acc: list[tuple[float, float, float]],
+        gusts: list[list[float]] | None,
+    ) -> None:
+        """The vertical controller per vehicle, then the integration of the new state rows."""
+        pos, vel = self._p, self._v
         ground = self.ground_d.tolist()
+        consts = self._row_vertical
+        k_z, k_vz = self.K_Z, self.K_VZ
+        zero = (0.0, 0.0, 0.0)
         new_vel: list[tuple[float, float, float]] = []
         new_pos: list[tuple[float, float, float]] = []
-        for i in range(n):
+        for i in range(self.n):
             p0, p1, p2 = pos[i]
             if not flying[i]:
                 new_vel.append(zero)
                 new_pos.append((p0 + 0.0, p1 + 0.0, p2 + 0.0))
                 continue
-            a0, a1, a2 = new_acc[i]
             v0, v1, v2 = vel[i]
+            climb, descent, a_z_max, tko_speed, land_speed = consts[i]
+            m = modes[i]
+            if m == _LAND:
+                vz_des = land_speed
+            else:
+                t = setpoints[i] if m == _POSITION and setpoints is not None else holds[i]
+                up_lim = -tko_speed if m == _TAKEOFF else -climb
+                vz_des = k_z * (t[2] - (p2 + off[i][2]))
+                if up_lim > vz_des:
+                    vz_des = up_lim
+                if descent < vz_des:
+                    vz_des = descent
+            a2 = k_vz * (vz_des - v2)
+            if -a_z_max > a2:
+                a2 = -a_z_max
+            if a_z_max < a2:
+                a2 = a_z_max
+            a0, a1, _ = new_acc[i]
             v0 = v0 + a0 * dt
             v1 = v1 + a1 * dt
             v2 = v2 + a2 * dt

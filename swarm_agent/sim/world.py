@@ -142,6 +142,44 @@ def _default_specs(n: int) -> list[VehicleSpec]:
     ]
 
 
+def _checked_specs(
+    vehicles: int | Sequence[VehicleSpec],
+    origin: tuple[float, float, float],
+    physics_hz: float,
+    sample_hz: float,
+) -> list[VehicleSpec]:
+    """``SimWorld``'s arguments checked; its vehicles' specs."""
+    if isinstance(vehicles, bool):
+        raise ValueError("vehicles: expected a count or a list of VehicleSpec")
+    if isinstance(vehicles, int):
+        if vehicles < 1:
+            raise ValueError(f"vehicles: need at least one, got {vehicles}")
+        specs = _default_specs(vehicles)
+    else:
+        specs = list(vehicles)
+        if not specs:
+            raise ValueError("vehicles: need at least one VehicleSpec")
+        if not all(isinstance(s, VehicleSpec) for s in specs):
+            raise ValueError("vehicles: expected a count or a list of VehicleSpec")
+    ids = [s.id for s in specs]
+    if len(set(ids)) != len(ids):
+        raise ValueError(f"vehicles: duplicate UAV ids in {ids}")
+    if len(origin) != 3 or not all(math.isfinite(x) for x in origin):
+        raise ValueError(f"origin: expected (latitude, longitude, altitude), got {origin!r}")
+    if not (-90.0 <= origin[0] <= 90.0 and -180.0 <= origin[1] <= 180.0):
+        raise ValueError(f"origin: latitude/longitude out of range: {origin!r}")
+    if not (math.isfinite(physics_hz) and physics_hz > 0):
+        raise ValueError(f"physics_hz: must be > 0, got {physics_hz}")
+    if not (math.isfinite(sample_hz) and sample_hz > 0):
+        raise ValueError(f"sample_hz: must be > 0, got {sample_hz}")
+    for s in specs:
+        if not all(math.isfinite(x) for x in (*s.start_ne, s.ground_down_m)):
+            raise ValueError(f"UAV {s.id}: start and ground must be finite")
+        if not 0.0 <= s.battery_pct <= 100.0:
+            raise ValueError(f"UAV {s.id}: battery_pct must be within 0..100")
+    return specs
+
+
 class SimWorld:
     """N simulated UAVs, their GPS and one shared radio medium.
 
@@ -180,37 +218,9 @@ class SimWorld:
         radio_channel: str | None = None,
         px4_params: Mapping[str, float] | None = None,
     ) -> None:
-        if isinstance(vehicles, bool):
-            raise ValueError("vehicles: expected a count or a list of VehicleSpec")
-        if isinstance(vehicles, int):
-            if vehicles < 1:
-                raise ValueError(f"vehicles: need at least one, got {vehicles}")
-            specs = _default_specs(vehicles)
-        else:
-            specs = list(vehicles)
-            if not specs:
-                raise ValueError("vehicles: need at least one VehicleSpec")
-            if not all(isinstance(s, VehicleSpec) for s in specs):
-                raise ValueError("vehicles: expected a count or a list of VehicleSpec")
-        ids = [s.id for s in specs]
-        if len(set(ids)) != len(ids):
-            raise ValueError(f"vehicles: duplicate UAV ids in {ids}")
-        if len(origin) != 3 or not all(math.isfinite(x) for x in origin):
-            raise ValueError(f"origin: expected (latitude, longitude, altitude), got {origin!r}")
-        if not (-90.0 <= origin[0] <= 90.0 and -180.0 <= origin[1] <= 180.0):
-            raise ValueError(f"origin: latitude/longitude out of range: {origin!r}")
-        if not (math.isfinite(physics_hz) and physics_hz > 0):
-            raise ValueError(f"physics_hz: must be > 0, got {physics_hz}")
-        if not (math.isfinite(sample_hz) and sample_hz > 0):
-            raise ValueError(f"sample_hz: must be > 0, got {sample_hz}")
-        for s in specs:
-            if not all(math.isfinite(x) for x in (*s.start_ne, s.ground_down_m)):
-                raise ValueError(f"UAV {s.id}: start and ground must be finite")
-            if not 0.0 <= s.battery_pct <= 100.0:
-                raise ValueError(f"UAV {s.id}: battery_pct must be within 0..100")
-
+        specs = _checked_specs(vehicles, origin, physics_hz, sample_hz)
         self.specs = specs
-        self.ids: tuple[int, ...] = tuple(ids)
+        self.ids: tuple[int, ...] = tuple(s.id for s in specs)
         self.n = len(specs)
         self.origin = (float(origin[0]), float(origin[1]), float(origin[2]))
         self.seed = seed
@@ -235,8 +245,25 @@ class SimWorld:
             mode=gps,
             params=gps_params or GpsParams(),
         )
+        self._init_radio(
+            packet_loss, radio_channel, radio_range_m, radio_latency_s, radio_jitter_s, streams[3]
+        )
+        self.px4 = Px4Rules(self.vehicles, px4_params, battery_pct=[s.battery_pct for s in specs])
+        self.keep_history = keep_history
+        self._init_bookkeeping()
+
+    def _init_radio(
+        self,
+        packet_loss: str | float,
+        radio_channel: str | None,
+        range_m: float,
+        latency_s: float,
+        jitter_s: float,
+        channel_seed: np.random.SeedSequence,
+    ) -> None:
+        """The radio medium: the loss model and, on top of it if asked for, the shared channel."""
         self.radio_model = RadioLossModel(
-            packet_loss, range_m=radio_range_m, latency_s=radio_latency_s, jitter_s=radio_jitter_s
+            packet_loss, range_m=range_m, latency_s=latency_s, jitter_s=jitter_s
         )
         if radio_channel not in (None, "shared", "off"):
             raise ValueError(
@@ -246,7 +273,7 @@ class SimWorld:
             radio_channel = "shared" if packet_loss == "xbee" else "off"
         # Its own stream (the fourth): the loss and latency draws stay those of the
         # loss model alone, so switching the channel on changes nothing else.
-        self._rng_channel = np.random.default_rng(streams[3])
+        self._rng_channel = np.random.default_rng(channel_seed)
         self.channel: SharedChannel | None = None
         if radio_channel == "shared":
             self.channel = SharedChannel(
@@ -256,11 +283,12 @@ class SimWorld:
                 positions=lambda: self.vehicles.pos,
                 deliver=self._deliver,
                 rng=self._rng_channel,
-                range_m=radio_range_m,
+                range_m=range_m,
                 host_jitter_s=self.dt,
             )
-        self.px4 = Px4Rules(self.vehicles, px4_params, battery_pct=[s.battery_pct for s in specs])
-        self.keep_history = keep_history
+
+    def _init_bookkeeping(self) -> None:
+        """The run's own state: history, listeners, handles, failures, caches and watchers."""
         self.history: list[WorldSample] = []
         self.medium_stats = MediumStats()
         self._listeners: list[Callable[[WorldSample], None]] = []
