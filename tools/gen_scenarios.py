@@ -606,6 +606,17 @@ def _highway(n: int, fan_m: float, back_m: float = 60.0, ahead_m: float = 70.0) 
     return [Uav(k + 1, starts[k], [goals[order.index(k)]]) for k in range(n)]
 
 
+def _merge4() -> list[Uav]:
+    """Two pairs from two directions (south-west, north-west) to a corridor along the
+    east axis: each UAV's first goal is a point on the corridor's centre line, 10 m
+    apart in the order they come in, its second goal 100–130 m on, 15 m apart across
+    (all within the base station's radio reach at the origin)."""
+    starts = [(-45.0, -55.0), (-55.0, -70.0), (45.0, -60.0), (55.0, -75.0)]
+    entries = [(0.0, 0.0), (0.0, -20.0), (0.0, -10.0), (0.0, -30.0)]
+    goals = [(-22.5, 100.0), (-7.5, 100.0), (7.5, 100.0), (22.5, 100.0)]
+    return [Uav(k + 1, starts[k], [entries[k], goals[k]]) for k in range(4)]
+
+
 def highway_setups() -> list[Setup]:
     """Dynamic flocks (issue 19, point 1): UAVs whose ways share a corridor, each setup
     with ``flocking = "fixed"`` (every UAV alone, the seed's behaviour) and "dynamic"."""
@@ -628,6 +639,14 @@ def highway_setups() -> list[Setup]:
             ],
         ),
     ]
+    shapes.append(
+        (
+            "merge4",
+            "2 UAVs from the south-west and 2 from the north-west onto one corridor (a waypoint "
+            "each at its entry), then fanning out to goals 15 m apart",
+            _merge4(),
+        )
+    )
     out: list[Setup] = []
     for name, text, uavs in shapes:
         for flocking in ("fixed", "dynamic"):
