@@ -20,9 +20,7 @@ from pydantic_core import PydanticCustomError
 from swarm_agent.config.errors import show
 from swarm_agent.core.params import (
     BEHAVIOUR_KEYS,
-    FLOCKING_NAMES,
-    LANDING_NAMES,
-    PLANNER_NAMES,
+    CHOICE_KEYS,
     BehaviourParams,
 )
 
@@ -112,44 +110,22 @@ class BehaviourKeys(ConfigModel):
     planner: str | None = None
     """Which planner decides: "force-torque" (default), "orca" or "potential-field"."""
 
-    @field_validator("planner")
-    @classmethod
-    def _known_planner(cls, value: str | None) -> str | None:
-        if value is not None and value not in PLANNER_NAMES:
-            raise PydanticCustomError(
-                "config_planner",
-                "must be one of {allowed} (got {got})",
-                {"allowed": ", ".join(f'"{n}"' for n in PLANNER_NAMES), "got": show(value)},
-            )
-        return value
-
     landing: str | None = None
     """Where to land at a goal shared with others: "goal" (default: on the goal) or "pads"
     (on a pad of its own around it, ``swarm_agent.core.landing``)."""
-
-    @field_validator("landing")
-    @classmethod
-    def _known_landing(cls, value: str | None) -> str | None:
-        if value is not None and value not in LANDING_NAMES:
-            raise PydanticCustomError(
-                "config_landing",
-                "must be one of {allowed} (got {got})",
-                {"allowed": ", ".join(f'"{n}"' for n in LANDING_NAMES), "got": show(value)},
-            )
-        return value
-
     flocking: str | None = None
     """How flocks form: "fixed" (default: by the profile's flock number) or "dynamic"
     (a UAV with flock 0 joins UAVs whose way shares its own, ``swarm_agent.core.dynamic_flock``)."""
 
-    @field_validator("flocking")
+    @field_validator(*CHOICE_KEYS)
     @classmethod
-    def _known_flocking(cls, value: str | None) -> str | None:
-        if value is not None and value not in FLOCKING_NAMES:
+    def _known_choice(cls, value: str | None, info: ValidationInfo) -> str | None:
+        allowed = CHOICE_KEYS[info.field_name or ""]
+        if value is not None and value not in allowed:
             raise PydanticCustomError(
-                "config_flocking",
+                "config_choice",
                 "must be one of {allowed} (got {got})",
-                {"allowed": ", ".join(f'"{n}"' for n in FLOCKING_NAMES), "got": show(value)},
+                {"allowed": ", ".join(f'"{n}"' for n in allowed), "got": show(value)},
             )
         return value
 
@@ -174,10 +150,7 @@ class BehaviourKeys(ConfigModel):
     def behaviour_overrides(self) -> dict[str, Any]:
         """The behaviour keys that were set (numbers, ``planner``, ``landing``, ``flocking``)."""
         out: dict[str, Any] = {k: v for k in BEHAVIOUR_KEYS if (v := getattr(self, k)) is not None}
-        if self.planner is not None:
-            out["planner"] = self.planner
-        if self.landing is not None:
-            out["landing"] = self.landing
-        if self.flocking is not None:
-            out["flocking"] = self.flocking
+        for key in CHOICE_KEYS:
+            if (choice := getattr(self, key)) is not None:
+                out[key] = choice
         return out

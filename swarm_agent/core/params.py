@@ -41,8 +41,9 @@ LANDING_NAMES: tuple[str, ...] = ("goal", "pads")
 #: number (the seed's behaviour, the default); "dynamic" — a UAV with flock 0 also joins
 #: nearby UAVs whose way shares its own, and leaves where its way turns off.
 FLOCKING_NAMES: tuple[str, ...] = ("fixed", "dynamic")
-#: The string keys (not numbers, so not in BEHAVIOUR_KEYS) and their allowed values.
-_CHOICES: dict[str, tuple[str, ...]] = {
+#: The behaviour keys that name a choice (strings, so not in BEHAVIOUR_KEYS) and their
+#: allowed values.
+CHOICE_KEYS: dict[str, tuple[str, ...]] = {
     "planner": PLANNER_NAMES,
     "landing": LANDING_NAMES,
     "flocking": FLOCKING_NAMES,
@@ -101,7 +102,7 @@ class BehaviourParams:
     """``flocking = "dynamic"``: a flock takes no more members than this."""
 
     def __post_init__(self) -> None:
-        for key, allowed in _CHOICES.items():
+        for key, allowed in CHOICE_KEYS.items():
             if getattr(self, key) not in allowed:
                 raise ValueError(
                     f"{key}: must be one of {', '.join(repr(n) for n in allowed)}, "
@@ -109,7 +110,7 @@ class BehaviourParams:
                 )
         for f in fields(self):
             value = getattr(self, f.name)
-            if value is None or f.name in _CHOICES:
+            if value is None or f.name in CHOICE_KEYS:
                 continue
             if not isinstance(value, int | float) or isinstance(value, bool):
                 raise ValueError(f"{f.name}: expected a number, got {value!r}")

@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 import pytest
+from estimates import estimate as nb
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -17,34 +18,6 @@ from swarm_agent.core.planner import decide
 from swarm_agent.core.vec import Vec2
 
 P = BehaviourParams()  # 2 m/s, safety 5, reaction 10, GPS 1σ 1 m
-
-
-def nb(
-    id: int,
-    pos: Vec2,
-    me: Vec2 = (0.0, 0.0),
-    *,
-    vel: Vec2 = (0.0, 0.0),
-    hacc: float = 1.0,
-    age: float = 0.0,
-    goal: Vec2 | None = None,
-    state: int = 3,
-    flock: int = 0,
-) -> NeighbourEstimate:
-    off = (me[0] - pos[0], me[1] - pos[1])
-    return NeighbourEstimate(
-        id=id,
-        flock=flock,
-        position_ne=pos,
-        velocity_ne=vel,
-        estimated_position_ne=pos,
-        offset_ne=off,
-        distance_m=math.hypot(*off),
-        goal_ne=goal,
-        gps_hacc_m=hacc,
-        age_s=age,
-        mission_state=state,
-    )
 
 
 def me(pos: Vec2 = (0.0, 0.0), vel: Vec2 = (0.0, 0.0), id: int = 1, flock: int = 0) -> OwnState:

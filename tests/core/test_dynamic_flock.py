@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import pytest
+from estimates import estimate
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -34,18 +35,7 @@ def nb(
     me: Vec2 = (0.0, 0.0),
     state: int = FLYING,
 ) -> NeighbourEstimate:
-    off = (me[0] - pos[0], me[1] - pos[1])
-    return NeighbourEstimate(
-        id=id,
-        flock=flock,
-        position_ne=pos,
-        velocity_ne=vel,
-        estimated_position_ne=pos,
-        offset_ne=off,
-        distance_m=math.hypot(*off),
-        goal_ne=goal,
-        mission_state=state,
-    )
+    return estimate(id, pos, me, vel=vel, goal=goal, state=state, flock=flock)
 
 
 def test_parallel_ways_share_their_whole_length_crossing_ways_none() -> None:
