@@ -4,10 +4,10 @@ real time, flies its simulated UAV into the fault and reacts as documented."""
 from __future__ import annotations
 
 import json
-import socket
 from pathlib import Path
 
 import pytest
+from netutil import free_udp_port
 
 from swarm_agent.cli import main
 
@@ -41,12 +41,6 @@ geofence_radius_m = 500.0
 dir = "logs"
 console = false
 """
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def test_stale_telemetry_from_the_vehicle_url_alarms_and_lands(

@@ -13,7 +13,6 @@ import asyncio
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -21,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from netutil import free_udp_port
 
 from swarm_agent.core.geo import Origin
 from swarm_agent.core.messages import Keyring
@@ -72,12 +72,6 @@ geofence_radius_m = 500.0
 dir = "logs"
 console = false
 """
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 class Tail:

@@ -7,12 +7,12 @@ from __future__ import annotations
 import asyncio
 import json
 import math
-import socket
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import pytest
+from netutil import free_udp_port
 
 from swarm_agent.cli import main
 from swarm_agent.core.geo import Origin
@@ -313,12 +313,6 @@ def test_cli_rejects_bad_input(
 ) -> None:
     assert main(["autopilot-sim", "--connect", "udpout://127.0.0.1:9", *args]) == 2
     assert message in capsys.readouterr().err
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 @pytest.mark.sitl

@@ -6,12 +6,12 @@ from __future__ import annotations
 
 import asyncio
 import math
-import socket
 import sys
 from collections.abc import AsyncIterator, Awaitable, Callable
 from pathlib import Path
 
 import pytest
+from netutil import free_udp_port
 
 from swarm_agent.core.geo import Origin
 from swarm_agent.vehicles.base import Vehicle, VehicleError
@@ -104,12 +104,6 @@ async def test_commands_before_connect_raise() -> None:
 
 
 # -- against the simulated autopilot ---------------------------------------------------
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 StartSim = Callable[..., Awaitable[tuple[asyncio.subprocess.Process, MavsdkVehicle]]]

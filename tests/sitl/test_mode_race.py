@@ -8,11 +8,11 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import socket
 from collections.abc import AsyncIterator
 from dataclasses import dataclass, field
 
 import pytest
+from netutil import free_udp_port
 
 from swarm_agent.core import messages as msg
 from swarm_agent.core.geo import Origin
@@ -29,12 +29,6 @@ ORIGIN = Origin(47.397742, 8.545594, 488.0)
 PARAMS = BehaviourParams(max_speed_mps=2.0, altitude_m=3.0)
 FAST = {"MPC_TKO_SPEED": 3.0, "MPC_LAND_SPEED": 3.0}
 DELAY_S = 1.25
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 @dataclass

@@ -9,7 +9,6 @@ import json
 import os
 import re
 import shutil
-import socket
 import subprocess
 import sys
 import time
@@ -19,6 +18,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
+from netutil import free_udp_port
 
 from swarm_agent.core.messages import Keyring
 from swarm_agent.runtime.keys import new_key, write_keyfile
@@ -55,12 +55,6 @@ geofence_radius_m = 500.0
 dir = "logs"
 console = false
 """
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 class Tmux:
