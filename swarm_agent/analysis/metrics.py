@@ -382,8 +382,10 @@ def dynamic_flock_report(
         np.array([s.min_flock_distance_m for s in specs])[j],
     )
 
+    pos = traj.positions()
+
     def counts(mask: BoolArray) -> dict[str, Any]:
-        d = _pair_distances(traj.positions(), mask, i, j)
+        d = _pair_distances(pos, mask, i, j)
         apart = np.where(together, np.inf, d).min(axis=0) if len(t) else np.full(len(i), np.inf)
         close = np.where(together, d, np.inf).min(axis=0) if len(t) else np.full(len(i), np.inf)
         out = []
@@ -402,6 +404,7 @@ def dynamic_flock_report(
                         }
                     )
         return {
+            "min_distance_m": _opt(min(apart.min(), close.min())) if apart.size else None,
             "min_distance_other_m": _opt(apart.min()) if apart.size else None,
             "min_distance_flock_m": _opt(close.min()) if close.size else None,
             "safety_violations": len(out),
@@ -409,16 +412,12 @@ def dynamic_flock_report(
         }
 
     mission = counts(_check_mask(traj, None))
+    del mission["min_distance_m"]  # compute_metrics' own stands (the same pairs, the same mask)
     air = counts(airborne_mask(traj))
     times = [float(flock_time_s.get(u, 0.0)) for u in ids]
     return {
         **mission,
-        "airborne": {
-            **air,
-            "min_distance_m": _opt(_pair_minima(traj.positions(), airborne_mask(traj), i, j).min())
-            if len(i)
-            else None,
-        },
+        "airborne": air,
         "dynamic_flocks": {
             "flock_time_s": {str(u): round(x, 3) for u, x in zip(ids, times, strict=True)},
             "flock_time_mean_s": round(sum(times) / len(times), 3) if times else None,

@@ -215,9 +215,6 @@ class AgentCore(Generic[T]):
             self._dyn = DynamicFlock(self.cfg.uav_id)
         self._flock_now = self.cfg.flock
         """The flock number broadcast now (the profile's, or a dynamic flock's)."""
-        self.flock_time_s = 0.0
-        """Time spent flying as a member of a dynamic flock."""
-        self._last_plan_s: float | None = None
         self.flock_spans: list[tuple[int, float, float | None]] = []
         """(dynamic flock, joined, left or None): this UAV's memberships."""
         self._mates: dict[int, float] = {}  # flown with under the flock rules, since
@@ -492,9 +489,6 @@ class AgentCore(Generic[T]):
         u = self._dyn.update(now, own.position_ne, own.velocity_ne, goal, estimates, self.params)
         for event, fields in u.notes:
             self.note("info", event, **fields)
-        if u.flock and self._last_plan_s is not None:
-            self.flock_time_s += now - self._last_plan_s
-        self._last_plan_s = now
         self._flock_now = u.announce
         span = self.flock_spans[-1] if self.flock_spans else None
         if span is not None and span[2] is None and span[0] != u.flock:
@@ -514,6 +508,10 @@ class AgentCore(Generic[T]):
     def dynamic(self) -> bool:
         """Whether this UAV forms dynamic flocks (``flocking = "dynamic"``, flock 0)."""
         return self._dyn is not None
+
+    def flock_time_s(self, now: float) -> float:
+        """Time flown as a member of a dynamic flock (``flock_spans``; an open one to ``now``)."""
+        return sum((now if t1 is None else t1) - t0 for _, t0, t1 in self.flock_spans)
 
     def mates_so_far(self, now: float) -> list[tuple[int, float, float]]:
         """``mate_intervals`` with the open ones closed at ``now``."""

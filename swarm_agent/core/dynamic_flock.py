@@ -144,7 +144,6 @@ class DynamicFlock:
     uav_id: int
     announce: int = 0
     confirmed: bool = False
-    joined_s: float | None = None
     _members: set[int] = field(default_factory=set)
     _former: dict[int, float] = field(default_factory=dict)
     _blocked: dict[int, float] = field(default_factory=dict)
@@ -189,7 +188,7 @@ class DynamicFlock:
         any more, or the flock is too big for it."""
         radius = way.radius
         members = [nb for nb in neighbours if nb.flock == self.announce]
-        angle = LEAVE_ANGLE_SHARE * params.join_angle_deg
+        angle = LEAVE_ANGLE_SHARE * params.flock_join_angle_deg
         near = STAY_NEAR_SHARE * radius  # a flock strung out along its way holds
         stay = max((way.shared(nb, angle, near) for nb in members), default=0.0)
         why = ""
@@ -213,7 +212,6 @@ class DynamicFlock:
         self._blocked[self.announce] = now
         self.announce = 0
         self.confirmed = False
-        self.joined_s = None
         self._members = set()
 
     def _propose_or_join(
@@ -231,7 +229,7 @@ class DynamicFlock:
             by_flock.setdefault(nb.flock, []).append(nb)
         best: tuple[int, float] | None = None  # (flock, shared)
         for nb in neighbours:
-            s = way.shared(nb, params.join_angle_deg, way.radius)
+            s = way.shared(nb, params.flock_join_angle_deg, way.radius)
             if s < params.join_shared_m:
                 continue
             f = nb.flock if nb.flock else dynamic_flock_id(min(nb.id, self.uav_id))
@@ -256,7 +254,6 @@ class DynamicFlock:
             return
         if members:
             self.confirmed = True
-            self.joined_s = now
             self._members = {nb.id for nb in members}
             notes.append(
                 (

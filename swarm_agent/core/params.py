@@ -165,11 +165,6 @@ class BehaviourParams:
         return self.flock_join_shared_m
 
     @property
-    def join_angle_deg(self) -> float:
-        """The joining angle of dynamic flocks (``flock_join_angle_deg``)."""
-        return self.flock_join_angle_deg
-
-    @property
     def avoidance_radius_m(self) -> float:
         """Outer border of the reaction zone: d_safety + d_reaction."""
         return self.safety_distance_m + self.reaction_distance_m

@@ -304,7 +304,7 @@ class Agent:
             alarm_reason=self.mission.alarm_reason,
             radio_stats=self.radio_stats(),
             goal_blocked_s=self.goal_blocked_s,
-            flock_time_s=self.core.flock_time_s if self.core.dynamic else None,
+            flock_time_s=self.core.flock_time_s(self.now()) if self.core.dynamic else None,
             mate_intervals=self.core.mates_so_far(self.now()) if self.core.dynamic else [],
             flock_spans=list(self.core.flock_spans),
         )
