@@ -545,6 +545,33 @@ def _flock_rows(n: int, back_m: float, flock: int, first_id: int, bearing_deg: f
     return [Uav(first_id + i, _rotate(o, a), [(0.0, 0.0)], flock) for i, o in enumerate(offsets)]
 
 
+def _variants(
+    folder: str,
+    shapes: list[tuple[str, str, list[Uav]]],
+    defaults: dict[str, float],
+    key: str,
+    values: tuple[str, ...],
+    landing_s_per_uav: float = 0.0,
+) -> list[Setup]:
+    """Each shape once per value of the behaviour key ``key`` (2 m/s, reaction 10 m,
+    flock range 5 m), as ``folder/<shape>_<value>.toml``."""
+    out: list[Setup] = []
+    for name, text, uavs in shapes:
+        for value in values:
+            full = f"{name}_{value}"
+            out.append(
+                Setup(
+                    f"{folder}/{full}.toml",
+                    full,
+                    f"{text}, {key} = {value}; 2 m/s, reaction 10 m, flock range 5 m",
+                    {**defaults, key: value},
+                    uavs,
+                    landing_s=landing_s_per_uav * len(uavs),
+                )
+            )
+    return out
+
+
 def landing_setups() -> list[Setup]:
     flocks = _flock_defaults(2, 10.0, 5.0)
     shapes: list[tuple[str, str, list[Uav]]] = [
@@ -576,21 +603,7 @@ def landing_setups() -> list[Setup]:
             ],
         )
     )
-    out: list[Setup] = []
-    for name, text, uavs in shapes:
-        for landing in ("goal", "pads"):
-            full = f"{name}_{landing}"
-            out.append(
-                Setup(
-                    f"landing/{full}.toml",
-                    full,
-                    f"{text}, landing = {landing}; 2 m/s, reaction 10 m, flock range 5 m",
-                    {**flocks, "landing": landing},
-                    uavs,
-                    landing_s=SHARED_LANDING_S * len(uavs),
-                )
-            )
-    return out
+    return _variants("landing", shapes, flocks, "landing", ("goal", "pads"), SHARED_LANDING_S)
 
 
 # ---------------------------------------------------------------------------- highway (issue 19)
@@ -647,20 +660,7 @@ def highway_setups() -> list[Setup]:
             _merge4(),
         )
     )
-    out: list[Setup] = []
-    for name, text, uavs in shapes:
-        for flocking in ("fixed", "dynamic"):
-            full = f"{name}_{flocking}"
-            out.append(
-                Setup(
-                    f"highway/{full}.toml",
-                    full,
-                    f"{text}, flocking = {flocking}; 2 m/s, reaction 10 m, flock range 5 m",
-                    {**base, "flocking": flocking},
-                    uavs,
-                )
-            )
-    return out
+    return _variants("highway", shapes, base, "flocking", ("fixed", "dynamic"))
 
 
 # ---------------------------------------------------------------------------- baselines

@@ -17,27 +17,17 @@ share of the mission time, and the share of UAVs that ever joined).
 from __future__ import annotations
 
 import argparse
-import json
-import math
 import sys
 from pathlib import Path
 from typing import Any
 
-
-def _mean(xs: list[float]) -> float | None:
-    return math.fsum(xs) / len(xs) if xs else None
-
-
-def _f(x: float | None, digits: int) -> str:
-    return "—" if x is None else f"{x:.{digits}f}"
+import kept_runs
+from kept_runs import fmt, mean
 
 
 def rows(out: Path) -> list[dict[str, Any]]:
     result = []
-    for setup in sorted(p for p in (out / "runs").iterdir() if p.is_dir()):
-        runs = [json.loads(m.read_text()) for m in sorted(setup.glob("seed_*/metrics.json"))]
-        if not runs:
-            continue
+    for setup, _, runs in kept_runs.setups(out):
         pairs = [int(m["airborne"]["safety_violations"]) for m in runs]
         apart = [m["airborne"]["min_distance_other_m"] for m in runs]
         close = [m["airborne"].get("min_distance_flock_m") for m in runs]
@@ -61,14 +51,14 @@ def rows(out: Path) -> list[dict[str, Any]]:
             {
                 "setup": setup.name,
                 "runs": len(runs),
-                "pairs_mean": _mean([float(p) for p in pairs]),
+                "pairs_mean": mean([float(p) for p in pairs]),
                 "pairs_worst": max(pairs),
                 "apart_min_m": min((x for x in apart if x is not None), default=None),
                 "close_min_m": min((x for x in close if x is not None), default=None),
                 "reached_share": sum(bool(m["all_reached"]) for m in runs) / len(runs),
-                "ratio_mean": _mean(ratios),
+                "ratio_mean": mean(ratios),
                 "ratio_worst": max(ratios) if ratios else None,
-                "flock_share": _mean(flock_share),
+                "flock_share": mean(flock_share),
                 "joined_share": joined / n_uavs if n_uavs else 0.0,
             }
         )
@@ -86,11 +76,11 @@ def table(rs: list[dict[str, Any]]) -> str:
     for r in rs:
         name, _, variant = r["setup"].rpartition("_")
         lines.append(
-            f"| {name} | {variant} | {r['runs']} | {_f(r['pairs_mean'], 2)} ({r['pairs_worst']}) "
-            f"| {_f(r['apart_min_m'], 2)} | {_f(r['close_min_m'], 2)} "
+            f"| {name} | {variant} | {r['runs']} | {fmt(r['pairs_mean'], 2)} ({r['pairs_worst']}) "
+            f"| {fmt(r['apart_min_m'], 2)} | {fmt(r['close_min_m'], 2)} "
             f"| {100 * r['reached_share']:.0f} % "
-            f"| {_f(r['ratio_mean'], 3)} ({_f(r['ratio_worst'], 2)}) "
-            f"| {_f(None if r['flock_share'] is None else 100 * r['flock_share'], 0)} % "
+            f"| {fmt(r['ratio_mean'], 3)} ({fmt(r['ratio_worst'], 2)}) "
+            f"| {fmt(None if r['flock_share'] is None else 100 * r['flock_share'], 0)} % "
             f"| {100 * r['joined_share']:.0f} % |"
         )
     return head + "\n".join(lines) + "\n"

@@ -21,19 +21,13 @@ from __future__ import annotations
 import argparse
 import csv
 import itertools
-import json
 import math
 import sys
 from pathlib import Path
 from typing import Any
 
-
-def _mean(xs: list[float]) -> float | None:
-    return math.fsum(xs) / len(xs) if xs else None
-
-
-def _f(x: float | None, digits: int) -> str:
-    return "—" if x is None else f"{x:.{digits}f}"
+import kept_runs
+from kept_runs import fmt, mean
 
 
 def _ground(run: Path, members: list[int]) -> list[tuple[float, float]]:
@@ -47,11 +41,7 @@ def _ground(run: Path, members: list[int]) -> list[tuple[float, float]]:
 
 def rows(out: Path, safety_m: float = 5.0) -> list[dict[str, Any]]:
     result = []
-    for setup in sorted(p for p in (out / "runs").iterdir() if p.is_dir()):
-        files = sorted(setup.glob("seed_*/metrics.json"))
-        runs = [json.loads(m.read_text()) for m in files]
-        if not runs:
-            continue
+    for setup, files, runs in kept_runs.setups(out):
         ground_pairs: list[int] = []
         ground_min: list[float] = []
         for f, m in zip(files, runs, strict=True):
@@ -85,17 +75,17 @@ def rows(out: Path, safety_m: float = 5.0) -> list[dict[str, Any]]:
             {
                 "setup": setup.name,
                 "runs": len(runs),
-                "pairs_mean": _mean([float(p) for p in pairs]),
+                "pairs_mean": mean([float(p) for p in pairs]),
                 "pairs_worst": max(pairs),
                 "closest_m": min(closest) if closest else None,
                 "airborne_pairs": air_pairs,
                 "landed_share": landed / len(runs),
-                "landing_mean_s": _mean(land_t),
+                "landing_mean_s": mean(land_t),
                 "landing_worst_s": max(land_t) if land_t else None,
                 "landing_runs": len(land_t),
-                "mission_mean_s": _mean(mission),
+                "mission_mean_s": mean(mission),
                 "mission_worst_s": max(worst_uav) if worst_uav else None,
-                "ground_pairs_mean": _mean([float(p) for p in ground_pairs]),
+                "ground_pairs_mean": mean([float(p) for p in ground_pairs]),
                 "ground_pairs_worst": max(ground_pairs),
                 "ground_min_m": min(ground_min) if ground_min else None,
             }
@@ -115,12 +105,12 @@ def table(rs: list[dict[str, Any]]) -> str:
     for r in rs:
         name, _, variant = r["setup"].rpartition("_")
         lines.append(
-            f"| {name} | {variant} | {r['runs']} | {_f(r['pairs_mean'], 2)} ({r['pairs_worst']}) "
-            f"| {_f(r['closest_m'], 2)} | {r['airborne_pairs']} | {100 * r['landed_share']:.0f} % "
-            f"| {_f(r['landing_mean_s'], 1)} ({_f(r['landing_worst_s'], 1)}) "
-            f"| {_f(r['mission_mean_s'], 1)} ({_f(r['mission_worst_s'], 1)}) "
-            f"| {_f(r['ground_pairs_mean'], 2)} ({r['ground_pairs_worst']}) "
-            f"| {_f(r['ground_min_m'], 2)} |"
+            f"| {name} | {variant} | {r['runs']} | {fmt(r['pairs_mean'], 2)} ({r['pairs_worst']}) "
+            f"| {fmt(r['closest_m'], 2)} | {r['airborne_pairs']} | {100 * r['landed_share']:.0f} % "
+            f"| {fmt(r['landing_mean_s'], 1)} ({fmt(r['landing_worst_s'], 1)}) "
+            f"| {fmt(r['mission_mean_s'], 1)} ({fmt(r['mission_worst_s'], 1)}) "
+            f"| {fmt(r['ground_pairs_mean'], 2)} ({r['ground_pairs_worst']}) "
+            f"| {fmt(r['ground_min_m'], 2)} |"
         )
     return head + "\n".join(lines) + "\n"
 
